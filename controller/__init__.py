@@ -1,0 +1,1 @@
+"""Control loop, behaviours, learning (rl/, efsm/), planner, telemetry and the CLI."""

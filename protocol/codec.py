@@ -1,0 +1,188 @@
+"""Encode and decode single lines, both directions, from the table in `commands`.
+
+Host side: `encode_command` and `decode_reply`. Robot side: `decode_command` and `encode_reply`.
+Lines passed in here carry no terminator (the framer strips it); encoders add one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from protocol.commands import COMMANDS, CommandSpec, Field, Kind
+from protocol.errors import (
+    MalformedCommand,
+    MalformedReply,
+    OutOfRange,
+    ProtocolError,
+    UnknownCommand,
+    WrongArity,
+)
+
+Value = int | str
+
+REPLY_END = b"\r\n"
+#: The documented error replies (PROTOCOL.md, "Error replies"). Real robots differ; both the
+#: emulator and the conformance suite take the forms from `ErrorForms`.
+UNKNOWN_COMMAND_REPLY = "Command not found"
+PROTOCOL_ERROR_REPLY = "z,Protocol error"
+TURRET_UNSUPPORTED_REPLY = "z,Turret order not supported"
+
+
+@dataclass(frozen=True)
+class Command:
+    letter: str
+    args: tuple[Value, ...] = ()
+
+    @property
+    def spec(self) -> CommandSpec:
+        return COMMANDS[self.letter]
+
+
+@dataclass(frozen=True)
+class Reply:
+    letter: str  # the command letter this answers (upper case)
+    values: tuple[Value, ...] = ()
+
+    def ints(self) -> tuple[int, ...]:
+        return tuple(int(v) for v in self.values)
+
+
+@dataclass(frozen=True)
+class ErrorReply:
+    """The device said no: an unknown command, a protocol error, or an unsupported turret."""
+
+    text: str
+
+
+@dataclass(frozen=True)
+class ErrorForms:
+    """Which error lines a robot sends (configurable, PROTOCOL.md "(choice)")."""
+
+    unknown_command: str = UNKNOWN_COMMAND_REPLY
+    protocol_error: str = PROTOCOL_ERROR_REPLY
+    extra: tuple[str, ...] = field(default=(TURRET_UNSUPPORTED_REPLY,))
+
+    def is_error(self, line: str) -> bool:
+        return line in (self.unknown_command, self.protocol_error, *self.extra) or line.startswith(
+            "z,"
+        )
+
+
+DEFAULT_ERROR_FORMS = ErrorForms()
+
+
+def _check(spec_field: Field, value: Value, raw: bytes, error: type[ProtocolError]) -> Value:
+    if spec_field.kind is Kind.TEXT:
+        text = str(value)
+        if not text or "," in text or not text.isprintable():
+            raise error(f"field {spec_field.name!r} must be non-empty printable text", raw)
+        return text
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise error(f"field {spec_field.name!r} must be an integer, got {value!r}", raw)
+    if not spec_field.lo <= value <= spec_field.hi:
+        # Out of range in a reply is one more way for a reply to be malformed.
+        range_error = MalformedReply if error is MalformedReply else OutOfRange
+        raise range_error(
+            f"field {spec_field.name}={value} outside {spec_field.lo}..{spec_field.hi}", raw
+        )
+    return value
+
+
+def _parse_fields(parts: list[str], fields: tuple[Field, ...], variadic: bool, raw: bytes,
+                  error: type[ProtocolError], what: str) -> tuple[Value, ...]:
+    if len(parts) < len(fields) or (len(parts) > len(fields) and not variadic):
+        arity_error = WrongArity if error is MalformedCommand else error
+        raise arity_error(f"{what} takes {len(fields)} fields, got {len(parts)}", raw)
+    values: list[Value] = []
+    for i, part in enumerate(parts):
+        spec_field = fields[i] if i < len(fields) else Field(f"extra{i}", kind=Kind.TEXT)
+        if spec_field.kind is Kind.INT:
+            try:
+                number = int(part, 10)
+            except ValueError:
+                raise error(f"{what} field {spec_field.name!r} is not a decimal integer",
+                            raw) from None
+            if part.strip() != part or "_" in part:
+                raise error(f"{what} field {spec_field.name!r} is not a decimal integer", raw)
+            values.append(_check(spec_field, number, raw, error))
+        else:
+            values.append(_check(spec_field, part, raw, error))
+    return tuple(values)
+
+
+def _text_of(line: bytes, error: type[ProtocolError]) -> str:
+    try:
+        text = line.decode("ascii")
+    except UnicodeDecodeError:
+        raise error("line is not ASCII", line) from None
+    if not text.isprintable():
+        raise error("line holds control characters", line)
+    return text
+
+
+# --- host side --------------------------------------------------------------------------
+
+
+def encode_command(letter: str, *args: Value) -> bytes:
+    """Validate against the table and encode, ending with CR (what the robot expects)."""
+    spec = COMMANDS.get(letter)
+    if spec is None:
+        raise UnknownCommand(f"unknown command letter {letter!r}", letter.encode(errors="replace"))
+    raw = ",".join([letter, *map(str, args)]).encode("ascii", errors="replace")
+    if len(args) < len(spec.args) or (len(args) > len(spec.args) and not spec.variadic):
+        raise WrongArity(f"command {letter} takes {len(spec.args)} arguments, got {len(args)}",
+                         raw)
+    for i, value in enumerate(args):
+        spec_field = spec.args[i] if i < len(spec.args) else Field(f"extra{i}", kind=Kind.TEXT)
+        _check(spec_field, value, raw, MalformedCommand)
+    return raw + b"\r"
+
+
+def decode_reply(letter: str, line: bytes,
+                 forms: ErrorForms = DEFAULT_ERROR_FORMS) -> Reply | ErrorReply:
+    """Decode one reply line (terminator stripped) to the command `letter`."""
+    spec = COMMANDS[letter]
+    text = _text_of(line, MalformedReply)
+    if forms.is_error(text):
+        return ErrorReply(text)
+    parts = text.split(",")
+    if parts[0] != spec.reply_letter:
+        raise MalformedReply(f"reply to {letter} must start with {spec.reply_letter!r}", line)
+    values = _parse_fields(parts[1:], spec.reply, spec.variadic, line, MalformedReply,
+                           f"reply {spec.reply_letter}")
+    return Reply(letter, values)
+
+
+# --- robot side -------------------------------------------------------------------------
+
+
+def decode_command(line: bytes) -> Command:
+    """Decode one command line (terminator stripped) as the robot does."""
+    text = _text_of(line, MalformedCommand)
+    parts = text.split(",")
+    letter = parts[0]
+    if len(letter) != 1 or not ("A" <= letter <= "Z"):
+        raise MalformedCommand("a command starts with one upper-case letter", line)
+    spec = COMMANDS.get(letter)
+    if spec is None:
+        raise UnknownCommand(f"unknown command letter {letter!r}", line)
+    args = _parse_fields(parts[1:], spec.args, spec.variadic, line, MalformedCommand,
+                         f"command {letter}")
+    return Command(letter, args)
+
+
+def encode_reply(letter: str, *values: Value) -> bytes:
+    """Encode the reply to command `letter`, validated against the table, ending CRLF."""
+    spec = COMMANDS[letter]
+    raw = ",".join([spec.reply_letter, *map(str, values)]).encode("ascii", errors="replace")
+    if len(values) < len(spec.reply) or (len(values) > len(spec.reply) and not spec.variadic):
+        raise WrongArity(f"reply {spec.reply_letter} has {len(spec.reply)} fields, "
+                         f"got {len(values)}", raw)
+    for i, value in enumerate(values):
+        spec_field = spec.reply[i] if i < len(spec.reply) else Field(f"extra{i}", kind=Kind.TEXT)
+        _check(spec_field, value, raw, MalformedReply)
+    return raw + REPLY_END
+
+
+def encode_error(text: str) -> bytes:
+    return text.encode("ascii") + REPLY_END
