@@ -63,6 +63,31 @@ class CameraModel(BaseModel):
     noise_sigma: float = Field(default=4.0, ge=0, description="Gaussian noise per channel, 0..255")
 
 
+class AmbientModel(BaseModel):
+    """Ambient light readings: `dark` with no lamp near, lower facing a lamp (PROTOCOL.md)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    dark: float = Field(default=500.0, ge=0, le=1023)
+    noise_sigma: float = Field(default=5.0, ge=0, description="Gaussian noise, reading units")
+
+
+class ColourRangeModel(BaseModel):
+    """The chapter's colour "range sensors": rays over an arc, grouped into `groups` values
+    cs = scale · Σ 1/d over each group of adjacent rays (d from the robot centre)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    rays: int = Field(default=24, gt=0)
+    arc_deg: float = Field(default=160.0, gt=0, le=360)
+    groups: int = Field(default=8, gt=0)
+    scale: float = Field(default=25.0 / 3.0, gt=0)
+
+    @model_validator(mode="after")
+    def _divisible(self) -> ColourRangeModel:
+        if self.rays % self.groups:
+            raise ValueError("colour_range.rays must be a multiple of colour_range.groups")
+        return self
+
+
 class RobotModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     name: str
@@ -76,6 +101,8 @@ class RobotModel(BaseModel):
     wheel_speed_noise: float = Field(default=0.05, ge=0, lt=1,
                                      description="uniform ±fraction applied to wheel speeds")
     camera: CameraModel = CameraModel()
+    ambient: AmbientModel = AmbientModel()
+    colour_range: ColourRangeModel = ColourRangeModel()
 
     @property
     def speed_unit_mm_s(self) -> float:

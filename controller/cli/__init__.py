@@ -6,6 +6,12 @@ Each capability registers its subcommands on `app` from its own module; import i
 from controller.cli.app import app
 
 # --- subcommand modules (one line each) -----------------------------------------------
+from controller.cli import conformance, sim  # noqa: F401  (khepera sim, conformance)
+from controller.cli import doctor  # noqa: F401  (khepera doctor)
+from controller.cli import rl  # noqa: F401  (khepera rl train|evaluate)
+from controller.cli import arena  # noqa: F401  (khepera arena show|frame|list)
+from controller.cli import config  # noqa: F401  (khepera config check)
+from controller.cli import efsm  # noqa: F401  (khepera efsm synth|train|evaluate)
 # --- end of subcommand modules -----------------------------------------------------------
 
 __all__ = ["app"]

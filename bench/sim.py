@@ -1,0 +1,177 @@
+"""Simulator lock-step benchmark: control steps per second on one core.
+
+One control step = `World.step(0.05)` (the 50 ms control period) then every sensor read:
+proximity, ambient, encoders, measured speed, colour range and (unless said otherwise) the 80×60
+camera. Printed, with the machine it ran on:
+  * steps/s with the camera and without it, rays cast vectorised (numpy, all rays at once);
+  * the baseline in the same run: the same world with one pymunk `segment_query_first` per ray
+    (plus, for camera columns whose first hit is an object, one more for the wall behind it);
+  * the cost as the arena grows: 10, 100 and 1,000 wall segments + objects, both casters.
+Rates are per CPU second of this process (`time.process_time`), the best of `--repeat` runs:
+the machine is shared, and CPU time is what "on one core" means there; the JSON also carries
+the wall-clock rates.
+The last line is one JSON object.
+
+    .venv/bin/python bench/sim.py [--steps 2000] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import math
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+
+import numpy as np  # noqa: E402
+import pymunk  # noqa: E402
+
+from sim_backend.arena import Arena, load_arena, parse_arena  # noqa: E402
+from sim_backend.world import World  # noqa: E402
+
+
+def control_steps(world: World, steps: int, camera: bool) -> tuple[float, float]:
+    """Lock-step control steps per CPU second and per wall-clock second: a wandering drive,
+    every sensor read each step."""
+    start, cpu = time.perf_counter(), time.process_time()
+    for i in range(steps):
+        world.set_wheel_speeds(60 + 30 * math.sin(i / 9), 60 - 30 * math.cos(i / 7))
+        world.step(0.05)
+        world.proximity()
+        world.ambient()
+        world.encoders()
+        world.measured_speed()
+        world.colour_range()
+        if camera:
+            world.camera()
+    return steps / (time.process_time() - cpu), steps / (time.perf_counter() - start)
+
+
+def best(make: Callable[[], World], steps: int, camera: bool, repeat: int,
+         baseline: bool = False) -> float:
+    """Best steps per CPU second over `repeat` runs (and remember the best wall-clock rate)."""
+    rates = []
+    for _ in range(repeat):
+        world = make()
+        world.caster = world.pymunk_caster if baseline else world.geometry.cast
+        rates.append(control_steps(world, steps, camera))
+    WALL_CLOCK.append(max(r[1] for r in rates))
+    return max(r[0] for r in rates)
+
+
+WALL_CLOCK: list[float] = []  # best wall-clock rate of each `best` call, in call order
+
+
+def rays_only(world: World, calls: int = 2000) -> tuple[float, float]:
+    """CPU microseconds to cast one step's rays: numpy batch vs one pymunk query per ray."""
+    rays = world._all_rays.in_world(*world.pose)
+    out = []
+    for cast, n in ((world.geometry.cast, calls), (world.pymunk_caster, calls // 10)):
+        cpu = time.process_time()
+        for _ in range(n):
+            cast(*rays)
+        out.append((time.process_time() - cpu) / n * 1e6)
+    return out[0], out[1]
+
+
+def cluttered(n_items: int, seed: int = 0) -> Arena:
+    """A 4 m room whose 4 walls plus random short walls and cylinders make n_items in all."""
+    rng = np.random.default_rng(seed)
+    size = 4000.0
+    walls = [(0, 0, size, 0), (size, 0, size, size), (size, size, 0, size), (0, size, 0, 0)]
+    extra = n_items - 4
+    n_segments, n_objects = extra // 2, extra - extra // 2
+    for _ in range(n_segments):
+        x, y = rng.uniform(300, size - 300, 2)
+        a = rng.uniform(0, math.pi)
+        walls.append((x, y, x + 80 * math.cos(a), y + 80 * math.sin(a)))
+    objects = []
+    for i in range(n_objects):
+        x, y = rng.uniform(300, size - 300, 2)
+        objects.append({"id": i, "x": x, "y": y, "radius": 15.0, "height": 60.0,
+                        "colour": ["red", "green", "blue", "grey"][i % 4]})
+    return parse_arena({
+        "version": 1, "name": f"clutter{n_items}", "robot": "khepera2",
+        "walls": [{"x1": a, "y1": b, "x2": c, "y2": d} for a, b, c, d in walls],
+        "objects": objects, "start": {"x": 150.0, "y": 150.0, "theta_deg": 45.0},
+    })
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (f"{cpu}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
+            f"numpy {np.__version__}, pymunk {pymunk.version}, load {os.getloadavg()[0]:.2f}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--arena", default="efsm")
+    args = parser.parse_args()
+    print(f"machine: {machine()}")
+    arena = load_arena(args.arena)
+
+    make = functools.partial(World, arena, seed=0)
+
+    print(f"arena {arena.name!r}: {len(arena.walls)} walls, {len(arena.objects)} objects; "
+          f"physics dt {make().physics_dt * 1000:.1f} ms; {args.steps} steps of 50 ms")
+    print("steps per CPU second of this process:")
+    cam = best(make, args.steps, True, args.repeat)
+    no_cam = best(make, args.steps, False, args.repeat)
+    base_cam = best(make, args.steps // 4, True, args.repeat, baseline=True)
+    base_no_cam = best(make, args.steps // 4, False, args.repeat, baseline=True)
+    wall_cam, wall_no_cam, wall_base = WALL_CLOCK[0], WALL_CLOCK[1], WALL_CLOCK[2]
+    print(f"  vectorised, camera on : {cam:8.0f} steps/s ({cam * 0.05:6.0f}x real time)")
+    print(f"  vectorised, camera off: {no_cam:8.0f} steps/s")
+    print(f"  baseline,   camera on : {base_cam:8.0f} steps/s (one segment_query_first per ray)")
+    print(f"  baseline,   camera off: {base_no_cam:8.0f} steps/s")
+    print(f"  speed-up with camera  : {cam / base_cam:8.1f}x")
+    print(f"  (wall clock: {wall_cam:.0f} / {wall_no_cam:.0f} / {wall_base:.0f} steps/s)")
+    rays_vec, rays_pm = rays_only(make())
+    print(f"  rays only, all {len(make()._all_rays)} rays of a step: vectorised {rays_vec:.0f} us, "
+          f"pymunk {rays_pm:.0f} us ({rays_pm / rays_vec:.1f}x)")
+    scaling: dict[str, dict[str, float]] = {}
+    print("cost as the arena grows (camera on), microseconds per control step:")
+    for n in (10, 100, 1000):
+        clutter = cluttered(n)
+        steps = max(50, args.steps // (4 if n < 1000 else 20))
+        build = functools.partial(World, clutter, seed=0)
+        v = best(build, steps, True, args.repeat)
+        b = best(build, steps, True, args.repeat, baseline=True)
+        scaling[str(n)] = {"vectorised_us": 1e6 / v, "baseline_us": 1e6 / b}
+        print(f"  {n:5d} segments+objects: vectorised {1e6 / v:8.0f} us, "
+              f"baseline {1e6 / b:8.0f} us")
+    print(json.dumps({
+        "arena": arena.name, "steps": args.steps,
+        "steps_per_s_camera": round(cam, 1), "steps_per_s_no_camera": round(no_cam, 1),
+        "baseline_steps_per_s": round(base_cam, 1),
+        "baseline_steps_per_s_no_camera": round(base_no_cam, 1),
+        "speedup_camera": round(cam / base_cam, 2),
+        "rays_only_us": {"vectorised": round(rays_vec, 1), "pymunk": round(rays_pm, 1)},
+        "wall_clock_steps_per_s_camera": round(wall_cam, 1),
+        "wall_clock_steps_per_s_no_camera": round(wall_no_cam, 1),
+        "wall_clock_baseline_steps_per_s": round(wall_base, 1),
+        "scaling_us_per_step": {k: {kk: round(vv, 1) for kk, vv in d.items()}
+                                for k, d in scaling.items()},
+        "machine": machine(),
+    }))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,184 @@
+"""Camera behaviours: approach a coloured object, find another object, find the wall.
+
+Pixel thresholds are the chapter's, given for its 80×60 image (about 100 pixels: an object is
+observed; about 600: it is reached) and applied as fractions of the frame so other resolutions
+behave alike.
+"""
+
+from __future__ import annotations
+
+import math
+
+from controller.behaviours.base import STOP, Behaviour, WheelCommand
+from controller.behaviours.ir import IRGeometry
+from controller.behaviours.reactive import Braitenberg, WallFollow, cruise_speed_mm_s
+from controller.features import COLOURS, CameraFeatures, Observation
+from protocol.robot_model import RobotModel
+
+CHAPTER_PIXELS = 80 * 60
+OBSERVED_FRACTION = 100 / CHAPTER_PIXELS
+REACHED_FRACTION = 600 / CHAPTER_PIXELS
+
+
+def _need_camera(obs: Observation, who: str) -> CameraFeatures:
+    if obs.camera is None:
+        raise RuntimeError(f"behaviour {who!r} needs a camera; run it with one")
+    return obs.camera
+
+
+def _spin(model: RobotModel, rad_s: float) -> WheelCommand:
+    """Turn in place; rad_s > 0 turns left (counter-clockwise)."""
+    wheel = rad_s * model.wheel_base_mm / 2.0
+    return WheelCommand.from_mm_s(model, -wheel, wheel)
+
+
+class Approach(Behaviour):
+    """Steer to the colour's centroid; stop and report done once it fills `reached` of the frame.
+    While the colour is out of sight it turns left on the spot to look for it. An obstacle
+    closer than `avoid_mm` to a forward sensor hands the wheels to Braitenberg avoidance (the
+    target is still far when it is reached, so what the IR sees is in the way)."""
+
+    name = "approach"
+
+    def __init__(self, model: RobotModel, colour: str = "red", cruise_mm_s: float | None = None,
+                 reached: float = REACHED_FRACTION, gain_rad_s: float = 2.0,
+                 search_rad_s: float = 1.0, avoid_mm: float | None = None) -> None:
+        super().__init__(model)
+        self.ir = IRGeometry(model)
+        self.avoid_mm = avoid_mm if avoid_mm is not None else 0.5 * model.ir.range_mm
+        self.avoid = Braitenberg(model, cruise_mm_s)
+        if colour not in COLOURS:
+            raise ValueError(f"unknown colour {colour!r}; colours: {', '.join(COLOURS)}")
+        self.colour = colour
+        self.cruise = cruise_mm_s if cruise_mm_s is not None else cruise_speed_mm_s(model)
+        self.reached, self.gain, self.search = reached, gain_rad_s, search_rad_s
+        self.visible = 2 / CHAPTER_PIXELS  # a couple of pixels: enough to steer by
+        self.reset()
+
+    def reset(self) -> None:
+        self._reached = False
+
+    @property
+    def done(self) -> bool:
+        return self._reached
+
+    @property
+    def phase(self) -> str:
+        return "reached" if self._reached else f"approach-{self.colour}"
+
+    def step(self, obs: Observation) -> WheelCommand:
+        blob = _need_camera(obs, self.name).blobs[self.colour]
+        if self._reached or blob.fraction >= self.reached:
+            self._reached = True
+            return STOP
+        ahead = self.ir.nearest_ahead(obs.proximity)
+        side = self.ir.nearest_side(obs.proximity)
+        if (ahead is not None and ahead < self.avoid_mm) or \
+                (side is not None and side < 0.4 * self.avoid_mm):
+            return self.avoid.step(obs)
+        if blob.fraction < self.visible:
+            return _spin(self.model, self.search)
+        turn = self.gain * blob.cx  # cx > 0: object on the right, turn clockwise
+        speed = self.cruise * max(0.0, 1.0 - abs(blob.cx))
+        half = turn * self.model.wheel_base_mm / 2.0
+        return WheelCommand.from_mm_s(self.model, speed + half, speed - half)
+
+
+class FindAnother(Behaviour):
+    """Turn left until an object of another colour than the one in view at the start is observed
+    (`observed` of the frame), then approach it. If a full turn shows none that large (a big
+    room), approach the largest other colour the turn saw. `done` once the approach has begun."""
+
+    name = "find-another"
+
+    def __init__(self, model: RobotModel, exclude: str | None = None,
+                 observed: float = OBSERVED_FRACTION, turn_rad_s: float = 1.0,
+                 cruise_mm_s: float | None = None) -> None:
+        super().__init__(model)
+        self.given_exclude, self.observed, self.turn = exclude, observed, turn_rad_s
+        self.cruise = cruise_mm_s
+        self.reset()
+
+    def reset(self) -> None:
+        self.exclude: str | None = self.given_exclude
+        self.approach: Approach | None = None
+        self._start_theta: float | None = None
+        self._best: tuple[float, str] | None = None  # largest other colour seen while turning
+
+    @property
+    def done(self) -> bool:
+        return self.approach is not None
+
+    @property
+    def phase(self) -> str:
+        return "turn-left" if self.approach is None else self.approach.phase
+
+    def step(self, obs: Observation) -> WheelCommand:
+        cam = _need_camera(obs, self.name)
+        if self._start_theta is None:
+            self._start_theta = obs.pose.theta
+            if self.exclude is None:
+                self.exclude = cam.dominant()
+        if self.approach is None:
+            target = self._target(cam, obs.pose.theta - self._start_theta)
+            if target is None:
+                return _spin(self.model, self.turn)
+            self.approach = Approach(self.model, target, cruise_mm_s=self.cruise)
+        return self.approach.step(obs)
+
+    def _target(self, cam: CameraFeatures, turned: float) -> str | None:
+        seen = cam.dominant(exclude=frozenset({self.exclude}) if self.exclude else frozenset())
+        if seen is not None:
+            fraction = cam.blobs[seen].fraction
+            if fraction >= self.observed:
+                return seen
+            if self._best is None or fraction > self._best[0]:
+                self._best = (fraction, seen)
+        if turned >= 2 * math.pi and self._best is not None:
+            return self._best[1]
+        return None
+
+
+class FindWall(Behaviour):
+    """Turn right about `turn_deg` (by odometry), then Braitenberg until a wall is on the right
+    within the wall follower's reach, then right-wall following. `done` once following."""
+
+    name = "find-wall"
+
+    def __init__(self, model: RobotModel, turn_deg: float = 90.0, turn_rad_s: float = 1.5,
+                 cruise_mm_s: float | None = None) -> None:
+        super().__init__(model)
+        self.turn_rad = math.radians(turn_deg)
+        self.turn_rate = turn_rad_s
+        self.ir = IRGeometry(model)
+        self.braitenberg = Braitenberg(model, cruise_mm_s)
+        self.follow = WallFollow(model, cruise_mm_s)
+        self.catch = 0.6 * model.ir.range_mm
+        self.reset()
+
+    def reset(self) -> None:
+        self._phase = "turn-right"
+        self._start_theta: float | None = None
+        self.follow.reset()
+
+    @property
+    def done(self) -> bool:
+        return self._phase == "wall-follow"
+
+    @property
+    def phase(self) -> str:
+        return self._phase
+
+    def step(self, obs: Observation) -> WheelCommand:
+        if self._start_theta is None:
+            self._start_theta = obs.pose.theta
+        if self._phase == "turn-right":
+            if self._start_theta - obs.pose.theta < self.turn_rad:
+                return _spin(self.model, -self.turn_rate)
+            self._phase = "braitenberg"
+        if self._phase == "braitenberg":
+            gap = self.ir.right_clearance(obs.proximity)
+            if gap is None or gap > self.catch:
+                return self.braitenberg.step(obs)
+            self._phase = "wall-follow"
+        return self.follow.step(obs)

@@ -1,0 +1,70 @@
+"""`khepera arena show|frame|list`: look at arenas and at what the simulated camera sees."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from controller.cli.app import app
+from protocol.robot_model import RobotModel, RobotModelError, load_robot_model
+from sim_backend.arena import SHIPPED_ARENAS, Arena, ArenaError, load_arena
+from sim_backend.plot import draw_arena, save_frame
+from sim_backend.world import World
+
+arena_app = typer.Typer(help="Shipped and user arenas: draw them, render camera frames.",
+                        no_args_is_help=True)
+app.add_typer(arena_app, name="arena")
+
+
+def _load(name: str, robot: str | None) -> tuple[Arena, RobotModel]:
+    try:
+        arena = load_arena(name)
+        model = load_robot_model(robot or arena.robot)
+    except (ArenaError, RobotModelError) as exc:
+        raise typer.BadParameter(str(exc)) from None
+    return arena, model
+
+
+@arena_app.command("list")
+def list_arenas() -> None:
+    """Print the shipped arenas with their robot preset and contents."""
+    for name in SHIPPED_ARENAS:
+        a = load_arena(name)
+        typer.echo(f"{name:8} robot={a.robot:10} walls={len(a.walls):3} "
+                   f"objects={len(a.objects):2} lamps={len(a.lamps)}")
+
+
+@arena_app.command()
+def show(
+    name: str = typer.Argument(..., help="Shipped arena name or a JSON file."),
+    out: Annotated[Path, typer.Option("--out", help="PNG file to write.")] = Path("arena.png"),
+    robot: str | None = typer.Option(None, "--robot", help="Robot preset (default: the arena's)."),
+) -> None:
+    """Draw an arena (walls, objects, lamps, start pose) as a PNG."""
+    arena, model = _load(name, robot)
+    draw_arena(arena, out, model)
+    typer.echo(f"wrote {out}")
+
+
+@arena_app.command()
+def frame(
+    name: str = typer.Argument(..., help="Shipped arena name or a JSON file."),
+    out: Annotated[Path, typer.Option("--out", help="PNG file to write.")] = Path("frame.png"),
+    x: float | None = typer.Option(None, help="Robot x (default: the start pose)."),
+    y: float | None = typer.Option(None, help="Robot y (default: the start pose)."),
+    theta_deg: float | None = typer.Option(None, "--theta-deg", help="Heading, degrees CCW."),
+    seed: int = typer.Option(0, help="Seed of the camera noise."),
+    scale: int = typer.Option(4, min=1, max=16, help="Enlarge each pixel scale × scale."),
+    robot: str | None = typer.Option(None, "--robot", help="Robot preset (default: the arena's)."),
+) -> None:
+    """Render one camera frame from a pose as a PNG."""
+    arena, model = _load(name, robot)
+    world = World(arena, model, seed=seed)
+    sx, sy, st = world.pose
+    world.set_pose(sx if x is None else x, sy if y is None else y,
+                   st if theta_deg is None else math.radians(theta_deg))
+    save_frame(world.camera(), out, scale)
+    typer.echo(f"wrote {out}")

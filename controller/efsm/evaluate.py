@@ -1,0 +1,81 @@
+"""Closed-loop multi-step evaluation against ground truth, and re-situation after a blank context.
+
+For every starting branching point t of a held-out sequence the forecaster reads x_0..x_{t−1}
+(its context), is given the observed (s_t, d_t), and predicts all 2^k programs closed loop;
+`truth(t, programs)` says what really follows (simulator rollouts or a known EFSM graph).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from controller.efsm.dataset import EfsmDataset
+from controller.efsm.forecaster import (
+    FloatArray,
+    Forecaster,
+    IntArray,
+    all_programs,
+    rollout_programs,
+)
+from controller.efsm.symbols import SymbolScheme
+
+GroundTruth = Callable[[int, IntArray], FloatArray]  # (t, programs (P,k)) → (P, k, n_s + 1)
+
+
+def horizon_metrics(model: Forecaster, data: EfsmDataset, truth: GroundTruth, horizon: int,
+                    starts: Sequence[int], scheme: SymbolScheme) -> dict[str, dict[str, float]]:
+    """Per horizon h = 1..k: mse, rmse, mse_s, mse_d and symbol_accuracy over starts × programs."""
+    if not starts:
+        raise ValueError("no starting branching points to evaluate from")
+    n_s = data.n_s
+    x = data.inputs()
+    programs = all_programs(horizon)
+    sq_s, sq_d, hits = [], [], []
+    for t in starts:
+        pred = rollout_programs(model, x[:t], x[t, : n_s + 1], programs)
+        true = truth(t, programs)
+        if true.shape != pred.shape:
+            raise ValueError(f"ground truth at BP {t} has shape {true.shape}, not {pred.shape}")
+        err = (pred - true) ** 2
+        sq_s.append(err[..., :n_s].mean(axis=-1))  # (P, k)
+        sq_d.append(err[..., n_s])
+        hits.append(scheme.symbols(pred[..., :n_s]) == scheme.symbols(true[..., :n_s]))
+    es, ed, acc = np.concatenate(sq_s), np.concatenate(sq_d), np.concatenate(hits)
+    out: dict[str, dict[str, float]] = {}
+    for h in range(horizon):
+        mse = float((es[:, h] * n_s + ed[:, h]).mean() / (n_s + 1))
+        out[str(h + 1)] = {"mse": mse, "rmse": float(np.sqrt(mse)),
+                           "mse_s": float(es[:, h].mean()), "mse_d": float(ed[:, h].mean()),
+                           "symbol_accuracy": float(acc[:, h].mean())}
+    return out
+
+
+def one_step_mse(model: Forecaster, data: EfsmDataset, t: int, window: int | None) -> float:
+    """MSE of the prediction of BP t+1 from BP t, having read only the last `window` BPs
+    before t from a blank context (None: the whole history, a warm context)."""
+    x = data.inputs()
+    n_s = data.n_s
+    lo = 0 if window is None else max(0, t - window)
+    roll = model.start(x[lo:t], x[t, : n_s + 1])
+    pred = roll.step(np.array([int(x[t, -1])], dtype=np.int64))[0]
+    return float(np.mean((pred - x[t + 1, : n_s + 1]) ** 2))
+
+
+def situatedness(model: Forecaster, data: EfsmDataset, max_window: int = 8,
+                 tolerance: float = 0.1) -> dict[str, object]:
+    """How many BPs after a blank context until one-step predictions are as good as warm ones.
+
+    'As good' = mean one-step MSE within (1 + tolerance) × warm MSE + 0.001.
+    """
+    starts = range(max_window, len(data) - 1)
+    if not starts:
+        raise ValueError(f"sequence of {len(data)} BPs is too short for windows up to "
+                         f"{max_window}")
+    warm = float(np.mean([one_step_mse(model, data, t, None) for t in starts]))
+    by_window = {w: float(np.mean([one_step_mse(model, data, t, w) for t in starts]))
+                 for w in range(max_window + 1)}
+    good = [w for w, m in by_window.items() if m <= warm * (1 + tolerance) + 1e-3]
+    return {"warm_mse": warm, "blank_mse_by_window": {str(w): m for w, m in by_window.items()},
+            "resituated_after": min(good) if good else None}

@@ -1,0 +1,58 @@
+"""The evaluation report of issue 6: the network against ground truth, beside two baselines."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from controller.efsm.dataset import EfsmDataset
+from controller.efsm.elman import ElmanNet
+from controller.efsm.evaluate import GroundTruth, horizon_metrics, situatedness
+from controller.efsm.gru import GruNet
+from controller.efsm.lookup import LookupTable
+from controller.efsm.symbols import SymbolScheme
+from controller.efsm.train import TrainConfig, make_model, train
+
+
+def one_step_train_mse(model: ElmanNet | GruNet | LookupTable, data: EfsmDataset) -> float:
+    x, y = data.training_pairs()
+    if isinstance(model, LookupTable):
+        n_s = data.n_s
+        syms = [model.scheme.symbol(r[:n_s]) for r in data.inputs()]
+        pred = np.array([model.predict(tuple(syms[max(0, t - model.order + 1): t + 1]),
+                                       int(x[t, -1])) for t in range(len(x))])
+    else:
+        with torch.no_grad():
+            pred = model.sequence(torch.as_tensor(x)).numpy()
+    return float(np.mean((pred - y) ** 2))
+
+
+def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
+                      test_data: EfsmDataset, truth: GroundTruth, horizon: int = 5,
+                      warmup: int = 3, gru_hidden: int = 4, gru_iterations: int = 2000,
+                      lookup_order: int = 2, seed: int = 0, progress: bool = False
+                      ) -> dict[str, Any]:
+    """Closed-loop metrics from every test BP after `warmup` (so each start has a context).
+
+    The GRU gets fewer iterations than the Elman network by default: PyTorch's CPU GRU
+    costs ~8 ms per iteration here, and it converges faster.
+    """
+    scheme = SymbolScheme.from_meta(train_data.meta)
+    starts = list(range(warmup, len(test_data)))
+    gru = make_model("gru", train_data.n_s, gru_hidden, seed)
+    gru_fit = train(gru, train_data, TrainConfig(iterations=gru_iterations, seed=seed), progress)
+    lookup = LookupTable(scheme, lookup_order).fit(train_data)
+
+    def block(m: ElmanNet | GruNet | LookupTable) -> dict[str, Any]:
+        return {"train_mse": one_step_train_mse(m, train_data),
+                "horizons": horizon_metrics(m, test_data, truth, horizon, starts, scheme)}
+
+    main = block(model)
+    return {
+        "train_mse": main["train_mse"], "horizons": main["horizons"],
+        "baselines": {"lookup": block(lookup), "gru": {**block(gru), "seconds": gru_fit.seconds}},
+        "situatedness": situatedness(model, test_data, max_window=min(8, len(test_data) - 2)),
+        "test_points": len(test_data), "starts": len(starts), "programs": 2**horizon,
+    }

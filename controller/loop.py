@@ -1,0 +1,187 @@
+"""The control loop: sense → behaviour → act → wait, at a fixed period, through the `Clock`.
+
+A step that overruns its period is counted as a missed deadline and the next step starts at the
+next slot of the period grid (no burst of catch-up steps). Every exit path — normal end,
+exception, Ctrl-C, cancellation — commands the motors to stop, tells the observers (so a
+recording is closed intact) and closes the drivers the loop opened.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+from controller.behaviours.base import Behaviour, WheelCommand
+from controller.features import (
+    FeatureConfig,
+    Observation,
+    Odometry,
+    extract_features,
+    normalise_proximity,
+)
+from drivers.base import Camera, Clock, Robot
+
+log = logging.getLogger(__name__)
+
+STOP_TIMEOUT_S = 1.0  # a dead port must not hold the exit path for longer than this
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What observers see after each step (the command has already been sent)."""
+
+    obs: Observation
+    command: WheelCommand
+    behaviour: str
+    phase: str
+    missed: int  # missed deadlines so far
+
+
+@dataclass
+class LoopSummary:
+    steps: int = 0
+    elapsed_s: float = 0.0  # on the loop's clock
+    missed_deadlines: int = 0
+    distance_mm: float = 0.0  # path length from the encoders
+    reason: str = "not started"  # "duration", "steps", "stopped", "error", "cancelled"
+    stopped_cleanly: bool = False  # the final stop command was acknowledged
+
+
+class StepObserver(Protocol):
+    """Recording, telemetry, status line. Called in the loop: must return quickly."""
+
+    def on_step(self, record: StepRecord) -> None: ...
+
+    def on_end(self, summary: LoopSummary) -> None: ...
+
+
+class ControlLoop:
+    def __init__(self, robot: Robot, behaviour: Behaviour, camera: Camera | None = None,
+                 period: float | None = None, clock: Clock | None = None,
+                 observers: Sequence[StepObserver] = (), features: FeatureConfig | None = None,
+                 open_drivers: bool = True) -> None:
+        self.robot = robot
+        self.behaviour = behaviour  # may be replaced while running (telemetry commands)
+        self.camera = camera
+        self.period = period if period is not None else robot.model.control_period_s
+        if not self.period > 0:
+            raise ValueError(f"control period must be positive, got {self.period}")
+        self.clock: Clock = clock if clock is not None else robot.clock
+        self.observers = list(observers)
+        self.features = features or FeatureConfig()
+        self.open_drivers = open_drivers
+        self.summary = LoopSummary()
+        self._stop_requested = False
+        self._last_command: WheelCommand | None = None
+
+    def request_stop(self) -> None:
+        """End the run after the current step (motors stopped as on every exit)."""
+        self._stop_requested = True
+
+    @property
+    def last_command(self) -> WheelCommand | None:
+        return self._last_command
+
+    async def run(self, duration: float | None = None, steps: int | None = None) -> LoopSummary:
+        """Run until `duration` s on the loop's clock, `steps` steps, or `request_stop()`."""
+        self.summary = summary = LoopSummary()
+        opened: list[Robot | Camera] = []
+        try:
+            if self.open_drivers:
+                await self.robot.open()
+                opened.append(self.robot)
+                if self.camera is not None:
+                    await self.camera.open()
+                    opened.append(self.camera)
+            summary.reason = await self._steps(summary, duration, steps)
+        except asyncio.CancelledError:
+            summary.reason = "cancelled"
+            raise
+        except BaseException:
+            summary.reason = "error"
+            raise
+        finally:
+            try:
+                summary.stopped_cleanly = await self._safe_stop()
+            finally:
+                self._end_observers(summary)
+                for driver in reversed(opened):
+                    await _safe_close(driver)
+        return summary
+
+    async def _steps(self, summary: LoopSummary, duration: float | None,
+                     steps: int | None) -> str:
+        odometry = Odometry(self.robot.model)
+        t0 = self.clock.now()
+        deadline = t0
+        while True:
+            if self._stop_requested:
+                return "stopped"
+            if steps is not None and summary.steps >= steps:
+                return "steps"
+            if duration is not None and deadline - t0 > duration + 1e-9:
+                return "duration"
+            await self._one_step(summary, odometry, t0)
+            now = self.clock.now()
+            summary.elapsed_s = now - t0
+            deadline += self.period
+            if now > deadline + 1e-9:
+                summary.missed_deadlines += 1
+                slots = math.floor((now - t0) / self.period) + 1
+                deadline = t0 + slots * self.period
+            await self.clock.sleep_until(deadline)
+
+    async def _one_step(self, summary: LoopSummary, odometry: Odometry, t0: float) -> None:
+        if self.camera is not None:
+            sensing, frame = await asyncio.gather(self.robot.sense(), self.camera.grab())
+            camera = extract_features(frame, self.features)
+        else:
+            sensing, frame, camera = await self.robot.sense(), None, None
+        pose = odometry.update(sensing.encoders)
+        obs = Observation(
+            step=summary.steps, time=self.clock.now() - t0, proximity=sensing.proximity,
+            proximity_norm=normalise_proximity(sensing.proximity, self.features.proximity_floor),
+            encoders=sensing.encoders, pose=pose, distance_mm=odometry.distance_mm,
+            camera=camera, frame=frame)
+        behaviour = self.behaviour
+        command = behaviour.step(obs)
+        limit = self.robot.model.max_speed
+        command = WheelCommand(max(-limit, min(limit, int(command.left))),
+                               max(-limit, min(limit, int(command.right))))
+        await self.robot.set_speed(command.left, command.right)
+        self._last_command = command
+        summary.steps += 1
+        summary.distance_mm = odometry.distance_mm
+        record = StepRecord(obs, command, behaviour.name, behaviour.phase,
+                            summary.missed_deadlines)
+        for observer in self.observers:
+            observer.on_step(record)
+
+    async def _safe_stop(self) -> bool:
+        try:
+            await asyncio.wait_for(self.robot.stop(), STOP_TIMEOUT_S)
+        except asyncio.CancelledError:
+            log.error("stop command interrupted by a second cancellation")
+            raise
+        except Exception as exc:  # the port may be gone; closing will try again
+            log.warning("could not confirm the motors stopped: %s", exc)
+            return False
+        return True
+
+    def _end_observers(self, summary: LoopSummary) -> None:
+        for observer in self.observers:
+            try:
+                observer.on_end(summary)
+            except Exception:
+                log.exception("observer %r failed while closing", observer)
+
+
+async def _safe_close(driver: Robot | Camera) -> None:
+    try:
+        await asyncio.wait_for(driver.close(), STOP_TIMEOUT_S)
+    except Exception as exc:
+        log.warning("closing %s failed: %s", type(driver).__name__, exc)

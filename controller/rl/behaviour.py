@@ -1,0 +1,50 @@
+"""The trained policy as a `Behaviour`, for `khepera run --behaviour rl --model MODEL`.
+
+It needs the camera (cs comes from the frame); the loop must pass frames in the observation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from controller.behaviours.base import Behaviour, WheelCommand
+from controller.features import Observation as LoopObservation
+from controller.rl.actions import wheel_commands
+from controller.rl.model_file import load_model
+from controller.rl.policy import Decision, ModularPolicy
+from controller.rl.sensing import ColourSectors, Observation, colour_sectors, normalise_proximity
+from protocol.robot_model import RobotModel
+
+
+class RLBehaviour(Behaviour):
+    name = "rl"
+
+    def __init__(self, model: RobotModel, policy: ModularPolicy) -> None:
+        super().__init__(model)
+        self.policy = policy
+        cfg = policy.config
+        self.commands = wheel_commands(model, cfg.forward_mm, cfg.turn_rad)
+        self._sectors: ColourSectors | None = None
+        self.last: Decision | None = None
+
+    @classmethod
+    def from_file(cls, model: RobotModel, path: str | Path) -> RLBehaviour:
+        return cls(model, load_model(path)[0])
+
+    def reset(self) -> None:
+        self.policy.reset()
+        self.last = None
+
+    def observe(self, obs: LoopObservation) -> Observation:
+        if obs.frame is None:
+            raise ValueError("the rl behaviour needs camera frames (run it with a camera)")
+        cfg = self.policy.config
+        width = obs.frame.shape[1]
+        if self._sectors is None or self._sectors.width != width:
+            self._sectors = ColourSectors(width, self.model.camera.fov_deg, cfg.colour_arc_deg)
+        cs = colour_sectors(obs.frame, self._sectors, cfg.red_min, cfg.red_ratio, cfg.cs_per_pixel)
+        return Observation(normalise_proximity(obs.proximity), cs)
+
+    def step(self, obs: LoopObservation) -> WheelCommand:
+        self.last = self.policy.decide(self.observe(obs))
+        return WheelCommand(*self.commands[self.last.action])

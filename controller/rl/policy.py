@@ -1,0 +1,110 @@
+"""Two modules (C: collision avoidance, A: object approach) combined as act_C·Q_C + act_A·Q_A.
+
+During exploration each module learns on its own cost from the same transitions; activations
+are not used. In exploitation the greedy action minimises the joint cost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.rl.actions import N_ACTIONS
+from controller.rl.config import Inputs, RLConfig
+from controller.rl.costs import collided, is_turn, red_cost
+from controller.rl.rbf import RBFNetwork, Update
+from controller.rl.sensing import N_PROXIMITY, N_SECTORS, FloatArray, Observation
+from controller.rl.weariness import Weariness
+
+
+def n_inputs(inputs: Inputs) -> int:
+    return {"proximity": N_PROXIMITY, "colour": N_SECTORS, "both": N_PROXIMITY + N_SECTORS}[inputs]
+
+
+def module_input(obs: Observation, inputs: Inputs, ps_scale: float, cs_scale: float) -> FloatArray:
+    if inputs == "proximity":
+        return obs.proximity * ps_scale
+    if inputs == "colour":
+        return obs.cs * cs_scale
+    return np.concatenate([obs.proximity * ps_scale, obs.cs * cs_scale])
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One greedy choice with what led to it (for the Q plots)."""
+
+    action: int
+    q_c: FloatArray
+    q_a: FloatArray
+    q: FloatArray
+    act_c: float
+    act_a: float
+
+
+class ModularPolicy:
+    def __init__(self, config: RLConfig | None = None) -> None:
+        self.config = config or RLConfig()
+        cfg = self.config
+        self.net_c = RBFNetwork(n_inputs(cfg.c_inputs), N_ACTIONS, cfg.abaf())
+        self.net_a = RBFNetwork(n_inputs(cfg.a_inputs), N_ACTIONS, cfg.abaf())
+        self.weariness = Weariness(cfg.weariness())
+        self._last_action: int | None = None
+
+    # --- costs --------------------------------------------------------------------------
+    def cost_c(self, action: int, obs_next: Observation) -> float:
+        cfg = self.config
+        hit = cfg.collision_cost if collided(obs_next, cfg.collision_threshold) else 0.0
+        return hit + (cfg.turn_cost if is_turn(action) else 0.0)
+
+    def cost_a(self, action: int, obs_next: Observation) -> float:
+        cfg = self.config
+        turn = cfg.turn_cost if cfg.a_turn_cost and is_turn(action) else 0.0
+        hit = cfg.a_collision_cost if collided(obs_next, cfg.collision_threshold) else 0.0
+        return red_cost(obs_next.cs) + turn + hit
+
+    # --- learning (exploration) ---------------------------------------------------------
+    def x_c(self, obs: Observation) -> FloatArray:
+        return module_input(obs, self.config.c_inputs, self.config.ps_input_scale,
+                            self.config.cs_input_scale)
+
+    def x_a(self, obs: Observation) -> FloatArray:
+        return module_input(obs, self.config.a_inputs, self.config.ps_input_scale,
+                            self.config.cs_input_scale)
+
+    def learn(self, obs: Observation, action: int, obs_next: Observation) -> tuple[Update, Update]:
+        uc = self.net_c.learn(self.x_c(obs), action, self.cost_c(action, obs_next),
+                              self.x_c(obs_next))
+        ua = self.net_a.learn(self.x_a(obs), action, self.cost_a(action, obs_next),
+                              self.x_a(obs_next))
+        return uc, ua
+
+    # --- exploitation -------------------------------------------------------------------
+    def act_c(self, obs: Observation) -> float:
+        active = obs.proximity.max() > self.config.proximity_active
+        return 1.0 if active else self.config.act_c_idle
+
+    def act_a(self, sum_cs: float, factor: float) -> float:
+        if sum_cs < self.config.act_a_min_sum:
+            return 0.0
+        return self.config.act_a_gain * sum_cs * factor
+
+    def reset(self) -> None:
+        self.weariness.reset()
+        self._last_action = None
+
+    def decide(self, obs: Observation) -> Decision:
+        """Greedy action on the joint Q; advances the weariness by one step."""
+        factor = self.weariness.update(obs.sum_cs)
+        act_c = self.act_c(obs)
+        act_a = self.act_a(obs.sum_cs, factor)
+        q_c = self.net_c.q(self.x_c(obs))
+        q_a = self.net_a.q(self.x_a(obs))
+        q = act_c * q_c + act_a * q_a
+        action = int(np.argmin(q))
+        last = self._last_action
+        if (self.config.commit_turns and last is not None and is_turn(last) and is_turn(action)
+                and action != last):
+            action = last
+        self._last_action = action
+        return Decision(action, q_c, q_a, q, act_c, act_a)

@@ -1,0 +1,96 @@
+"""Lock-step stepping of a Robot + Camera at the control period, the same on every driver.
+
+One step: command the wheels, wait one period on the robot's clock (in simulation that runs
+the world; on hardware it is real time), then read proximity + encoders (pipelined) and a
+camera frame. The caller must stop the motors on every exit path (`stopped` does it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.features import Observation as LoopObservation
+from controller.features import Odometry, Pose
+from controller.rl.config import RLConfig
+from controller.rl.sensing import (
+    ColourSectors,
+    Observation,
+    colour_sectors,
+    normalise_proximity,
+)
+from drivers.base import Camera, Frame, Robot
+
+
+@dataclass(frozen=True)
+class Sensed:
+    """What one step read, in both the RL policy's form and the behaviours' form."""
+
+    obs: Observation
+    loop_obs: LoopObservation
+    frame: Frame
+    pose: Pose  # odometry
+    forward_mm: float  # signed distance travelled during the last step (odometry)
+
+
+class Stepper:
+    def __init__(self, robot: Robot, camera: Camera, config: RLConfig) -> None:
+        self.robot = robot
+        self.camera = camera
+        self.config = config
+        self.period = robot.model.control_period_s
+        self.odometry = Odometry(robot.model)
+        self.steps = 0
+        self._start = 0.0
+        self._deadline = 0.0
+        self._sectors: ColourSectors | None = None
+
+    def cs(self, frame: Frame) -> npt.NDArray[np.float64]:
+        cfg = self.config
+        if self._sectors is None or self._sectors.width != frame.shape[1]:
+            fov = self.robot.model.camera.fov_deg
+            self._sectors = ColourSectors(frame.shape[1], fov, cfg.colour_arc_deg)
+        return colour_sectors(frame, self._sectors, cfg.red_min, cfg.red_ratio, cfg.cs_per_pixel)
+
+    async def start(self) -> Sensed:
+        self._start = self.robot.clock.now()
+        self._deadline = self._start + self.period
+        return await self._sense()
+
+    async def step(self, left: int, right: int) -> Sensed:
+        await self.robot.set_speed(left, right)
+        await self.robot.clock.sleep_until(self._deadline)
+        self._deadline += self.period
+        self.steps += 1
+        return await self._sense()
+
+    async def _sense(self) -> Sensed:
+        sensing = await self.robot.sense()
+        frame = await self.camera.grab()
+        before = self.odometry.distance_mm
+        old = self.odometry.pose
+        pose = self.odometry.update(sensing.encoders)
+        travelled = self.odometry.distance_mm - before
+        heading = np.array([np.cos(old.theta), np.sin(old.theta)])
+        sign = 1.0 if float(np.dot([pose.x - old.x, pose.y - old.y], heading)) >= 0 else -1.0
+        obs = Observation(normalise_proximity(sensing.proximity), self.cs(frame))
+        loop_obs = LoopObservation(
+            step=self.steps, time=self.robot.clock.now() - self._start,
+            proximity=tuple(sensing.proximity), proximity_norm=tuple(obs.proximity.tolist()),
+            encoders=sensing.encoders, pose=pose, distance_mm=self.odometry.distance_mm,
+            camera=None, frame=frame)
+        return Sensed(obs, loop_obs, frame, pose, sign * travelled)
+
+
+@asynccontextmanager
+async def stopped(robot: Robot) -> AsyncIterator[Robot]:
+    """Open the robot and stop its motors on every way out (normal, exception, cancellation)."""
+    async with robot:
+        try:
+            yield robot
+        finally:
+            await robot.stop()

@@ -1,0 +1,151 @@
+"""In-process drivers on a simulated world: lock-step, as fast as the CPU allows.
+
+`SimRobot` speaks the serial protocol to the same `sim_backend.firmware.Firmware` that the
+serial emulator serves: each call is encoded and validated as a command line, answered by the
+firmware and decoded as a reply line (only the port and the framer are left out), so a
+behaviour sees the same replies in process and over a pty. Time is a `SimClock`: waiting until
+a deadline runs the world for exactly that long, so a control loop is reproducible from the
+world's seed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from drivers.base import (
+    Camera,
+    Frame,
+    MotionStatus,
+    Robot,
+    RobotError,
+    RobotProtocolError,
+    Version,
+)
+from protocol import (
+    DEFAULT_ERROR_FORMS,
+    ErrorForms,
+    ErrorReply,
+    ProtocolError,
+    Reply,
+    Value,
+    decode_command,
+    decode_reply,
+    encode_command,
+)
+from sim_backend.firmware import Firmware, FirmwareState, firmware_rng
+from sim_backend.world import World
+
+
+class SimClock:
+    """Simulated seconds. `sleep_until` runs the world up to the deadline, then yields."""
+
+    def __init__(self, firmware: Firmware) -> None:
+        self.firmware = firmware
+
+    def now(self) -> float:
+        return self.firmware.time
+
+    async def sleep_until(self, deadline: float) -> None:
+        delay = deadline - self.firmware.time
+        if delay > 0:
+            self.firmware.advance(delay)
+        await asyncio.sleep(0)
+
+
+@dataclass(frozen=True)
+class SimState:
+    """A world and its firmware at one instant (for "what if" rollouts)."""
+
+    world: Any  # sim_backend.world.WorldState
+    firmware: FirmwareState
+
+
+class SimRobot(Robot):
+    """A `Robot` on an in-process world. `seed` drives the firmware's own noise (A/D)."""
+
+    def __init__(self, world: World, *, seed: int = 0,
+                 forms: ErrorForms = DEFAULT_ERROR_FORMS) -> None:
+        self.world = world
+        self.model = world.model
+        self.firmware = Firmware(world, forms=forms, rng=firmware_rng(seed))
+        self.clock = SimClock(self.firmware)
+        self._open = False
+
+    async def open(self) -> None:
+        self._open = True
+
+    async def close(self) -> None:
+        if self._open:
+            self._open = False
+            self._call("D", 0, 0)
+
+    def _call(self, letter: str, *args: Value) -> Reply:
+        try:
+            # The bytes a serial link would carry, minus the framer (one whole line each way).
+            command = decode_command(encode_command(letter, *args).removesuffix(b"\r"))
+            line = self.firmware.handle(command).removesuffix(b"\r\n")
+            reply = decode_reply(letter, line, self.firmware.forms)
+        except ProtocolError as exc:
+            raise RobotProtocolError(f"{letter}{args}: {exc}") from exc
+        if isinstance(reply, ErrorReply):
+            raise RobotProtocolError(f"{letter}{args} refused: {reply.text}")
+        return reply
+
+    def _pair(self, letter: str) -> tuple[int, int]:
+        values = self._call(letter).ints()
+        return values[0], values[1]
+
+    async def set_speed(self, left: int, right: int) -> None:
+        limit = self.model.max_speed
+        if not (-limit <= left <= limit and -limit <= right <= limit):
+            raise RobotError(f"wheel speeds ({left}, {right}) outside ±{limit}")
+        self._call("D", left, right)
+
+    async def read_proximity(self) -> tuple[int, ...]:
+        return self._call("N").ints()
+
+    async def read_ambient(self) -> tuple[int, ...]:
+        return self._call("O").ints()
+
+    async def read_encoders(self) -> tuple[int, int]:
+        return self._pair("H")
+
+    async def set_encoders(self, left: int, right: int) -> None:
+        self._call("G", left, right)
+
+    async def read_speed(self) -> tuple[int, int]:
+        return self._pair("E")
+
+    async def move_to(self, left: int, right: int) -> None:
+        self._call("C", left, right)
+
+    async def status(self) -> MotionStatus:
+        t_l, m_l, e_l, t_r, m_r, e_r = self._call("K").ints()
+        return MotionStatus((bool(t_l), bool(t_r)), (bool(m_l), bool(m_r)), (e_l, e_r))
+
+    async def version(self) -> Version:
+        bios, protocol = self._call("B").values
+        return Version(str(bios), str(protocol))
+
+    def snapshot(self) -> SimState:
+        return SimState(self.world.snapshot(), self.firmware.snapshot())
+
+    def restore(self, state: SimState) -> None:
+        self.world.restore(state.world)
+        self.firmware.restore(state.firmware)
+
+
+class SimCamera(Camera):
+    """Renders the world from the robot's current pose on every `grab()`."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.width = world.model.camera.width
+        self.height = world.model.camera.height
+
+    async def grab(self) -> Frame:
+        return np.asarray(self.world.camera(), dtype=np.uint8)

@@ -1,0 +1,182 @@
+"""Arenas as data: walls, coloured cylinders, lamps and a start pose, validated by pydantic.
+
+Units are the robot preset's (mm for `khepera2`/`khepera1`, the chapter's "units" for
+`chapter-rl`). Angles in files are degrees, counter-clockwise, 0 = +x. Shipped arenas live in
+`sim_backend/arenas/NAME.json`; `load_arena` also reads a file a user wrote, and every error names
+the offending field (e.g. ``objects.1.radius: Input should be greater than 0``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+ARENA_VERSION = 1
+SHIPPED_ARENAS = ("default", "e1", "e2", "efsm")
+
+RGB = tuple[int, int, int]
+NAMED_COLOURS: dict[str, RGB] = {
+    "red": (220, 30, 30),
+    "green": (30, 200, 40),
+    "blue": (30, 60, 220),
+    "yellow": (230, 210, 40),
+    "white": (240, 240, 240),
+    "grey": (140, 140, 140),
+    "black": (30, 30, 30),
+}
+
+
+def _colour(value: object) -> object:
+    """Accept a colour name from NAMED_COLOURS or an [r, g, b] list of 0..255."""
+    if isinstance(value, str):
+        if value.lower() not in NAMED_COLOURS:
+            raise ValueError(f"unknown colour name {value!r}; use one of "
+                             f"{', '.join(NAMED_COLOURS)} or [r, g, b]")
+        return NAMED_COLOURS[value.lower()]
+    return value
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Wall(_Strict):
+    """A wall segment from (x1, y1) to (x2, y2)."""
+
+    x1: float
+    y1: float
+    x2: float
+    y2: float
+    reflectivity: float = Field(default=1.0, ge=0, le=2, description="IR factor, white = 1")
+
+    @model_validator(mode="after")
+    def _not_a_point(self) -> Wall:
+        if math.hypot(self.x2 - self.x1, self.y2 - self.y1) <= 0:
+            raise ValueError("wall has zero length")
+        return self
+
+
+class ArenaObject(_Strict):
+    """A coloured cylinder standing on the floor."""
+
+    id: int = Field(ge=0)
+    name: str = ""
+    x: float
+    y: float
+    radius: float = Field(gt=0)
+    height: float = Field(gt=0)
+    colour: tuple[int, int, int]
+    reflectivity: float = Field(default=1.0, ge=0, le=2, description="IR factor, white = 1")
+
+    @field_validator("colour", mode="before")
+    @classmethod
+    def _named(cls, value: object) -> object:
+        return _colour(value)
+
+    @field_validator("colour")
+    @classmethod
+    def _rgb_range(cls, value: RGB) -> RGB:
+        if any(not 0 <= c <= 255 for c in value):
+            raise ValueError("colour components must be within 0..255")
+        return value
+
+    @property
+    def is_red(self) -> bool:
+        """What the chapter's colour range sensors respond to."""
+        r, g, b = self.colour
+        return r >= 128 and r >= 2 * max(g, b)
+
+
+class Lamp(_Strict):
+    """A light source: ambient readings facing it drop by up to `strength` (0..500)."""
+
+    x: float
+    y: float
+    strength: float = Field(default=400.0, gt=0, le=500)
+    reach: float = Field(default=150.0, gt=0, description="distance at which the drop halves")
+
+
+class StartPose(_Strict):
+    x: float
+    y: float
+    theta_deg: float = 0.0
+
+    @property
+    def theta(self) -> float:
+        return math.radians(self.theta_deg)
+
+
+class Arena(_Strict):
+    version: Literal[1]
+    name: str
+    robot: str = Field(description="default robot preset name (or preset file)")
+    wall_height: float = Field(default=50.0, gt=0)
+    wall_colour: tuple[int, int, int] = (150, 150, 150)
+    floor_colour: tuple[int, int, int] = (90, 90, 90)
+    background_colour: tuple[int, int, int] = (200, 200, 200)
+    walls: list[Wall] = Field(min_length=1)
+    objects: list[ArenaObject] = []
+    lamps: list[Lamp] = []
+    start: StartPose
+
+    @field_validator("wall_colour", "floor_colour", "background_colour", mode="before")
+    @classmethod
+    def _named(cls, value: object) -> object:
+        return _colour(value)
+
+    @model_validator(mode="after")
+    def _unique_ids(self) -> Arena:
+        ids = [o.id for o in self.objects]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"objects: duplicate ids in {ids}")
+        return self
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the walls."""
+        xs = [w.x1 for w in self.walls] + [w.x2 for w in self.walls]
+        ys = [w.y1 for w in self.walls] + [w.y2 for w in self.walls]
+        return min(xs), min(ys), max(xs), max(ys)
+
+
+class ArenaError(ValueError):
+    """An arena name that is not shipped, or a file that is unreadable or does not validate."""
+
+
+def load_arena(name_or_path: str | Path) -> Arena:
+    """A shipped arena by name (`default`, `e1`, `e2`, `efsm`) or a JSON file a user wrote."""
+    path = Path(name_or_path)
+    if str(name_or_path) in SHIPPED_ARENAS:
+        text = resources.files("sim_backend").joinpath(f"arenas/{name_or_path}.json").read_text()
+        source = f"arena {name_or_path!r}"
+    elif path.suffix == ".json" or path.exists():
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ArenaError(f"cannot read arena file {path}: {exc}") from None
+        source = str(path)
+    else:
+        raise ArenaError(f"unknown arena {name_or_path!r}; shipped: {', '.join(SHIPPED_ARENAS)}, "
+                         "or a path to a JSON file")
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ArenaError(f"{source}: not valid JSON: {exc}") from None
+    return parse_arena(data, source)
+
+
+def parse_arena(data: object, source: str = "arena") -> Arena:
+    if isinstance(data, dict) and data.get("version", ARENA_VERSION) != ARENA_VERSION:
+        raise ArenaError(f"{source}: version: {data.get('version')!r} is not supported "
+                         f"(this program reads version {ARENA_VERSION})")
+    try:
+        return Arena.model_validate(data)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc']) or '<root>'}: {e['msg']}" for e in exc.errors()
+        )
+        raise ArenaError(f"{source}: {problems}") from None

@@ -1,0 +1,309 @@
+"""The serial emulator: one simulated robot served as a serial device (pty, TCP) and a camera.
+
+Every connection (the pty, each TCP client) has its own `RobotSession`, so garbage on one never
+desynchronises another; all share one `Firmware` and world. Input is parsed as a stream and
+answered in order; writes never block (bytes a client does not read are buffered up to
+`MAX_BACKLOG`, then the oldest are dropped, as a real robot's bytes are lost on the wire).
+
+Time:
+- real time (default): the world runs at wall time × `speed` in 10 ms ticks; before answering a
+  command the world is brought up to the present, so a reply reflects the latest state.
+- lock-step (`lockstep=True`): the world advances only on input, exactly one 10 ms tick after
+  each answered line (valid or not). Two runs with the same seed and the same command lines
+  give identical replies, whatever the timing of the client.
+
+Pacing (`baud`): one character costs 11 bit times in each direction (start + 8 data + 2 stop).
+A command is executed when its last character would have arrived, and a reply is written when
+its last character would have left, with back-to-back characters on each wire.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import errno
+import logging
+import math
+import os
+import tty
+from collections.abc import Callable
+from pathlib import Path
+
+from protocol import DEFAULT_ERROR_FORMS, BadLine, Command, ErrorForms, RobotSession
+from sim_backend.camera_stream import CameraStream
+from sim_backend.firmware import TICK_S, Firmware
+
+log = logging.getLogger(__name__)
+
+BITS_PER_CHAR = 11
+MAX_BACKLOG = 64 * 1024
+MAX_CATCH_UP_S = 0.5  # if the CPU falls behind by more, the world skips (and logs) the rest
+
+
+class Wire:
+    """One direction of a paced serial line: when does a burst of characters finish?"""
+
+    def __init__(self, baud: int | None) -> None:
+        self.char_s = BITS_PER_CHAR / baud if baud else 0.0
+        self._busy_until = 0.0
+
+    def done_at(self, now: float, chars: int) -> float:
+        self._busy_until = max(now, self._busy_until) + chars * self.char_s
+        return self._busy_until
+
+
+class Channel:
+    """One client connection: stream in, replies out, each direction paced by its own Wire."""
+
+    def __init__(self, emulator: Emulator, sink: Callable[[bytes], None], name: str) -> None:
+        self.emulator = emulator
+        self.sink = sink
+        self.name = name
+        self.session = RobotSession(emulator.forms)
+        self._in = Wire(emulator.baud)
+        self._out = Wire(emulator.baud)
+        self._paced = emulator.baud is not None
+        self._inbox: asyncio.Queue[tuple[float, bytes]] = asyncio.Queue()
+        self._outbox: asyncio.Queue[tuple[float, bytes]] = asyncio.Queue()
+        self._tasks: list[asyncio.Task[None]] = []
+        if self._paced:
+            self._tasks = [asyncio.get_running_loop().create_task(self._pump_in()),
+                           asyncio.get_running_loop().create_task(self._pump_out())]
+
+    def feed(self, data: bytes) -> None:
+        if not self._paced:
+            self._execute(data)
+            return
+        now = asyncio.get_running_loop().time()
+        start = 0
+        # Split at terminators so each line runs when its own last character has arrived.
+        for i, byte in enumerate(data):
+            if byte in (0x0A, 0x0D) or i == len(data) - 1:
+                self._inbox.put_nowait((self._in.done_at(now, i + 1 - start), data[start:i + 1]))
+                start = i + 1
+
+    def _execute(self, data: bytes, due: float | None = None) -> None:
+        for event in self.session.receive(data):
+            reply = self.emulator.execute(event)
+            if not self._paced:
+                self.sink(reply)
+            else:
+                # Schedule from when the command was due, not from when the event loop got
+                # round to it: timer lateness would otherwise pile up reply after reply.
+                start = due if due is not None else asyncio.get_running_loop().time()
+                self._outbox.put_nowait((self._out.done_at(start, len(reply)), reply))
+
+    async def _pump_in(self) -> None:
+        loop = asyncio.get_running_loop()
+        while True:
+            when, data = await self._inbox.get()
+            await asyncio.sleep(max(0.0, when - loop.time()))
+            self._execute(data, when)
+
+    async def _pump_out(self) -> None:
+        loop = asyncio.get_running_loop()
+        while True:
+            when, data = await self._outbox.get()
+            await asyncio.sleep(max(0.0, when - loop.time()))
+            self.sink(data)
+
+    def close(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+
+
+class PtyLink:
+    """A pty in raw mode with a symlink to its slave. We keep the slave open ourselves, so a
+    client closing it never hangs up the master and the next client finds it working."""
+
+    def __init__(self, emulator: Emulator, link: Path) -> None:
+        self.link = link
+        if link.exists() and not link.is_symlink():
+            raise FileExistsError(f"--link {link} exists and is not a symlink; not replacing it")
+        self.master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        os.set_blocking(self.master, False)
+        self.slave_name = os.ttyname(self._slave)
+        tmp = link.with_name(link.name + ".tmp")
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        os.symlink(self.slave_name, tmp)
+        os.replace(tmp, link)
+        self._backlog = bytearray()
+        self._loop = asyncio.get_running_loop()
+        self.channel = Channel(emulator, self._write, f"pty {self.slave_name}")
+        self._loop.add_reader(self.master, self._readable)
+
+    def _readable(self) -> None:
+        try:
+            data = os.read(self.master, 4096)
+        except BlockingIOError:
+            return
+        except OSError as exc:
+            log.warning("pty read failed: %s", exc)
+            return
+        if data:
+            self.channel.feed(data)
+
+    def _write(self, data: bytes) -> None:
+        was_empty = not self._backlog
+        self._backlog += data
+        if len(self._backlog) > MAX_BACKLOG:
+            del self._backlog[:len(self._backlog) - MAX_BACKLOG]
+        if was_empty:
+            self._flush()
+            if self._backlog:
+                self._loop.add_writer(self.master, self._flush)
+
+    def _flush(self) -> None:
+        try:
+            sent = os.write(self.master, self._backlog)
+        except BlockingIOError:
+            sent = 0
+        except OSError as exc:
+            if exc.errno not in (errno.EIO, errno.EAGAIN):
+                raise
+            sent = 0
+        del self._backlog[:sent]
+        if not self._backlog:
+            self._loop.remove_writer(self.master)
+
+    def close(self) -> None:
+        self.channel.close()
+        self._loop.remove_reader(self.master)
+        self._loop.remove_writer(self.master)
+        # Remove the link only if it is still ours (another emulator may have taken the path).
+        with contextlib.suppress(OSError):
+            if os.readlink(self.link) == self.slave_name:
+                self.link.unlink()
+        os.close(self.master)
+        os.close(self._slave)
+
+
+class _TcpClient(asyncio.Protocol):
+    def __init__(self, emulator: Emulator) -> None:
+        self.emulator = emulator
+        self.channel: Channel | None = None
+        self.transport: asyncio.Transport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        assert isinstance(transport, asyncio.Transport)
+        self.transport = transport
+        peer = transport.get_extra_info("peername")
+        self.channel = Channel(self.emulator, self._write, f"tcp {peer}")
+
+    def _write(self, data: bytes) -> None:
+        assert self.transport is not None
+        if self.transport.is_closing():
+            return
+        if self.transport.get_write_buffer_size() > MAX_BACKLOG:
+            log.warning("TCP client is not reading its replies; dropping %d bytes", len(data))
+            return
+        self.transport.write(data)
+
+    def data_received(self, data: bytes) -> None:
+        assert self.channel is not None
+        self.channel.feed(data)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if self.channel is not None:
+            self.channel.close()
+
+
+class Emulator:
+    """Serves `firmware` (and its world) until `stop` is set. Call `start()` then `run()`."""
+
+    def __init__(self, firmware: Firmware, *, link: Path, tcp: tuple[str, int] | None = None,
+                 camera: tuple[str, int] | None = None, baud: int | None = None,
+                 speed: float = 1.0, lockstep: bool = False,
+                 forms: ErrorForms = DEFAULT_ERROR_FORMS) -> None:
+        if speed <= 0:
+            raise ValueError(f"speed factor must be positive, got {speed}")
+        if baud is not None and baud <= 0:
+            raise ValueError(f"baud must be positive, got {baud}")
+        self.firmware = firmware
+        self.link = link
+        self.tcp = tcp
+        self.baud = baud
+        self.speed = speed
+        self.lockstep = lockstep
+        self.forms = forms
+        self.camera = CameraStream(*camera) if camera is not None else None
+        self.pty: PtyLink | None = None
+        self.tcp_port: int | None = None
+        self._server: asyncio.Server | None = None
+        self._t0 = 0.0
+        self._frame_slot = -1
+
+    async def start(self) -> None:
+        loop = asyncio.get_running_loop()
+        self._t0 = loop.time() - self.firmware.time / self.speed
+        self.pty = PtyLink(self, self.link)
+        if self.tcp is not None:
+            self._server = await loop.create_server(lambda: _TcpClient(self), *self.tcp)
+            self.tcp_port = self._server.sockets[0].getsockname()[1]
+        if self.camera is not None:
+            await self.camera.start()
+            self._publish_frame(force=True)
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Run the world in real time (unless lock-step) until `stop` is set."""
+        try:
+            while not stop.is_set():
+                if not self.lockstep:
+                    self.sync()
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(stop.wait(), TICK_S / self.speed)
+        finally:
+            await self.close()
+
+    async def close(self) -> None:
+        if self.pty is not None:
+            self.pty.close()
+            self.pty = None
+        if self._server is not None:
+            self._server.close()
+            self._server = None
+        if self.camera is not None:
+            await self.camera.close()
+        self.firmware.world.set_wheel_speeds(0.0, 0.0)
+
+    def sync(self) -> None:
+        """Advance the world to the present (real-time mode)."""
+        target = (asyncio.get_running_loop().time() - self._t0) * self.speed
+        behind = target - self.firmware.time
+        if behind > MAX_CATCH_UP_S:
+            log.warning("simulation %.2f s behind real time; skipping ahead", behind)
+            self._t0 += (behind - MAX_CATCH_UP_S) / self.speed
+            behind = MAX_CATCH_UP_S
+        if behind >= TICK_S:
+            self.firmware.advance(behind)
+            self._publish_frame()
+
+    def execute(self, event: Command | BadLine) -> bytes:
+        if not self.lockstep:
+            self.sync()
+        reply = self.firmware.answer(event)
+        if self.lockstep:
+            self.firmware.advance(TICK_S)
+            self._publish_frame()
+        return reply
+
+    def _publish_frame(self, force: bool = False) -> None:
+        """One camera frame per control period of simulated time."""
+        if self.camera is None:
+            return
+        slot = math.floor(self.firmware.time / self.firmware.model.control_period_s + 1e-9)
+        if force or slot != self._frame_slot:
+            self._frame_slot = slot
+            self.camera.publish(self.firmware.world.camera())
+
+    def describe(self) -> list[str]:
+        """What is served, one `key: value` line each (tests and scripts parse these)."""
+        assert self.pty is not None
+        lines = [f"link: {self.link} -> {self.pty.slave_name}"]
+        if self.tcp is not None:
+            lines.append(f"tcp: socket://{self.tcp[0]}:{self.tcp_port}")
+        if self.camera is not None:
+            lines.append(f"camera: {self.camera.url}")
+        return lines

@@ -1,0 +1,87 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from controller.efsm.dataset import DatasetMeta
+from controller.efsm.elman import _TanhRecurrence
+from controller.efsm.forecaster import all_programs, rollout_programs
+from controller.efsm.graph import chapter_graph
+from controller.efsm.modelfile import ModelFileError, load_model, save_model
+from controller.efsm.train import make_model
+
+HISTORY = chapter_graph().walk(9, np.random.default_rng(5), noise_s=0.05).inputs()
+CURRENT = np.array([0.5, 0.02, 0.0, 0.3])
+
+
+def test_all_programs_binary_order() -> None:
+    p = all_programs(5)
+    assert p.shape == (32, 5)
+    assert p[0].tolist() == [0, 0, 0, 0, 0] and p[1].tolist() == [0, 0, 0, 0, 1]
+    assert p[-1].tolist() == [1] * 5 and len({tuple(r) for r in p}) == 32
+
+
+def test_numpy_recurrence_gradient_matches_autograd() -> None:
+    gen = torch.Generator().manual_seed(0)
+    pre = torch.randn(6, 3, 4, generator=gen, dtype=torch.float64, requires_grad=True)
+    u = (0.5 * torch.randn(4, 4, generator=gen, dtype=torch.float64)).requires_grad_()
+    h0 = torch.randn(3, 4, generator=gen, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(_TanhRecurrence.apply, (pre, u, h0))
+
+    def reference(pre: torch.Tensor, u: torch.Tensor, h0: torch.Tensor) -> torch.Tensor:
+        h, out = h0, []
+        for t in range(pre.shape[0]):
+            h = torch.tanh(pre[t] + h @ u)
+            out.append(h)
+        return torch.stack(out)
+
+    torch.testing.assert_close(_TanhRecurrence.apply(pre, u, h0), reference(pre, u, h0))
+
+
+@pytest.mark.parametrize("kind", ["elman", "gru"])
+def test_batched_prediction_equals_step_by_step(kind: str) -> None:
+    model = make_model(kind, 3, 6, seed=3)
+    programs = all_programs(5)
+    batched = rollout_programs(model, HISTORY, CURRENT, programs)
+    for i, prog in enumerate(programs):
+        roll = model.start(HISTORY, CURRENT)
+        for j, a in enumerate(prog):
+            np.testing.assert_allclose(roll.step(np.array([a])), batched[i, j][None],
+                                       rtol=0, atol=1e-12)
+    # different programs really give different predictions (the decision matters)
+    assert np.abs(batched[0] - batched[-1]).max() > 1e-3
+
+
+@pytest.mark.parametrize("kind", ["elman", "gru"])
+def test_closed_loop_equals_teacher_forcing_on_its_own_predictions(kind: str) -> None:
+    model = make_model(kind, 3, 6, seed=4)
+    prog = np.array([1, 0, 1, 1])
+    pred = rollout_programs(model, HISTORY, CURRENT, prog[None])[0]
+    feed = np.vstack([CURRENT, pred[:-1]])
+    inputs = np.vstack([HISTORY, np.hstack([feed, prog[:, None]])])
+    with torch.no_grad():
+        forced = model.sequence(torch.as_tensor(inputs)).numpy()
+    np.testing.assert_allclose(forced[len(HISTORY):], pred, atol=1e-12)
+
+
+def test_save_load_roundtrip_and_errors(tmp_path: Path) -> None:
+    model = make_model("elman", 3, 7, seed=1)
+    path = tmp_path / "m.pt"
+    data = chapter_graph().walk(10, np.random.default_rng(0))
+    data = type(data)(meta=DatasetMeta(source="test", d_max_mm=1234.0), points=data.points)
+    save_model(model, path, data, {"train_mse": 0.5})
+    loaded, data2, info = load_model(path)
+    assert data2 == data and data2.meta.d_max_mm == 1234.0 and info == {"train_mse": 0.5}
+    assert loaded.config == model.config
+    programs = all_programs(3)
+    np.testing.assert_array_equal(rollout_programs(loaded, HISTORY, CURRENT, programs),
+                                  rollout_programs(model, HISTORY, CURRENT, programs))
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(ModelFileError, match="not a readable model"):
+        load_model(path)
+    torch.save({"format": "khepera-efsm-model", "version": 7}, path)
+    with pytest.raises(ModelFileError, match="version 7"):
+        load_model(path)
+    with pytest.raises(ModelFileError, match="no such"):
+        load_model(tmp_path / "none.pt")

@@ -1,0 +1,106 @@
+"""SimRobot / SimClock / SimCamera: lock-step determinism and save/restore of world + firmware."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drivers import RobotError
+from drivers.sim import SimCamera, SimRobot
+from sim_backend.arena import load_arena
+from sim_backend.world import World
+
+PERIOD = 0.05
+
+
+def robot(seed: int, arena: str = "default") -> SimRobot:
+    return SimRobot(World(load_arena(arena), seed=seed), seed=seed)
+
+
+async def wander(bot: SimRobot, steps: int, camera: SimCamera | None = None) -> list[object]:
+    """A Braitenberg-ish loop; returns everything it read, the poses and the frames' sums."""
+    trace: list[object] = []
+    for _ in range(steps):
+        sensing = await bot.sense()
+        left = sum(sensing.proximity[:3]) // 60
+        right = sum(sensing.proximity[3:6]) // 60
+        await bot.set_speed(max(-20, 12 - right), max(-20, 12 - left))
+        trace.append((sensing, await bot.read_speed(), bot.world.pose))
+        if camera is not None:
+            trace.append(int((await camera.grab()).astype(np.int64).sum()))
+        await bot.clock.sleep_until(bot.clock.now() + PERIOD)
+    return trace
+
+
+async def test_same_seed_same_run_other_seed_differs() -> None:
+    runs = []
+    for seed in (7, 7, 8):
+        bot = robot(seed)
+        async with bot:
+            runs.append(await wander(bot, 200, SimCamera(bot.world)))
+    assert runs[0] == runs[1]
+    assert runs[0] != runs[2]
+    moved = runs[0][-2][2][:2], runs[0][0][2][:2]  # type: ignore[index]
+    assert np.hypot(moved[0][0] - moved[1][0], moved[0][1] - moved[1][1]) > 50  # it went
+
+
+async def test_snapshot_restore_gives_the_same_future() -> None:
+    bot = robot(3)
+    camera = SimCamera(bot.world)
+    async with bot:
+        await wander(bot, 40)
+        await bot.move_to(500, -200)  # mid-move in position mode: controller state matters
+        await bot.clock.sleep_until(bot.clock.now() + 0.33)
+        state = bot.snapshot()
+        first = await wander(bot, 60, camera)
+        bot.restore(state)
+        second = await wander(bot, 60, camera)
+    assert first == second
+
+
+async def test_sim_clock_advances_exactly_to_the_deadline() -> None:
+    bot = robot(0)
+    async with bot:
+        await bot.set_speed(10, 10)
+        await bot.clock.sleep_until(0.05)
+        assert bot.clock.now() == pytest.approx(0.05, abs=1e-12)
+        assert bot.world.time == pytest.approx(0.05, abs=1e-12)
+        await bot.clock.sleep_until(0.01)  # in the past: nothing happens
+        assert bot.clock.now() == pytest.approx(0.05, abs=1e-12)
+        for k in range(2, 1001):
+            await bot.clock.sleep_until(k * 0.05)
+        assert bot.world.time == pytest.approx(50.0, abs=1e-6)
+
+
+async def test_position_mode_and_status_through_the_driver() -> None:
+    bot = robot(0)
+    async with bot:
+        assert (await bot.version()).bios == "5.02"
+        await bot.set_encoders(0, 0)
+        await bot.move_to(400, -400)
+        status = await bot.status()
+        assert status.speed_mode == (False, False) and status.on_target == (False, False)
+        await bot.clock.sleep_until(bot.clock.now() + 1.5)
+        status = await bot.status()
+        assert status.on_target == (True, True)
+        left, right = await bot.read_encoders()
+        assert abs(left - 400) <= 1 and abs(right + 400) <= 1
+        assert len(await bot.read_ambient()) == 8
+
+
+async def test_close_stops_the_motors_and_bad_speeds_are_refused() -> None:
+    bot = robot(0)
+    async with bot:
+        await bot.set_speed(30, 30)
+        with pytest.raises(RobotError, match="outside"):
+            await bot.set_speed(200, 0)
+    assert bot.firmware.state.speed_target == (0.0, 0.0)
+    await bot.clock.sleep_until(bot.clock.now() + 0.1)
+    assert await bot.read_speed() == (0, 0)
+
+
+async def test_camera_frame_shape() -> None:
+    bot = robot(0)
+    frame = await SimCamera(bot.world).grab()
+    assert frame.shape == (bot.model.camera.height, bot.model.camera.width, 3)
+    assert frame.dtype == np.uint8

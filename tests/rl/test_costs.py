@@ -1,0 +1,52 @@
+"""The chapter's costs, the joint Q and the greedy choice."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller.rl.actions import Action, wheel_commands
+from controller.rl.config import RLConfig
+from controller.rl.costs import RED_WEIGHTS, red_cost
+from controller.rl.policy import ModularPolicy
+from controller.rl.sensing import Observation
+from protocol.robot_model import load_robot_model
+
+
+def test_red_weights_favour_the_frontal_sectors() -> None:
+    np.testing.assert_allclose(RED_WEIGHTS, [0.125, 0.375, 0.625, 0.875,
+                                             0.875, 0.625, 0.375, 0.125])
+    assert red_cost(np.array([0, 0, 0, 1.0, 0, 0, 0, 0])) == pytest.approx(-0.875)
+    assert red_cost(np.array([1.0, 0, 0, 0, 0, 0, 0, 0])) == pytest.approx(-0.125)
+
+
+def test_module_costs() -> None:
+    policy = ModularPolicy(RLConfig())
+    free = Observation(np.zeros(8), np.zeros(8))
+    hit = Observation(np.array([0, 0, 0.99, 0, 0, 0, 0, 0]), np.zeros(8))
+    red = Observation(np.zeros(8), np.array([0, 0, 0, 2.0, 0, 0, 0, 0]))
+    assert policy.cost_c(Action.FORWARD, free) == 0.0
+    assert policy.cost_c(Action.LEFT, free) == pytest.approx(0.1)
+    assert policy.cost_c(Action.FORWARD, hit) == 1.0
+    assert policy.cost_c(Action.RIGHT, hit) == pytest.approx(1.1)
+    assert policy.cost_a(Action.FORWARD, red) == pytest.approx(-1.75)
+    assert policy.cost_a(Action.LEFT, red) == pytest.approx(-1.65)
+
+
+def test_joint_q_and_greedy_minimum() -> None:
+    policy = ModularPolicy(RLConfig())
+    policy.net_c.load_state(np.zeros((1, 8)), np.array([[0.1], [0.9], [0.1]]))
+    policy.net_a.load_state(np.zeros((1, 8)), np.array([[-0.2], [-1.0], [0.0]]))
+    near = Observation(np.full(8, 0.5), np.full(8, 0.25))  # act_C = 1, Σcs = 2 → act_A = 2
+    d = policy.decide(near)
+    np.testing.assert_allclose(d.q, [0.1 - 0.4, 0.9 - 2.0, 0.1])
+    assert d.action == Action.FORWARD
+    policy.reset()
+    blocked = Observation(np.full(8, 0.5), np.zeros(8))  # no red: only C counts
+    d = policy.decide(blocked)
+    assert d.act_a == 0.0 and d.action in (Action.LEFT, Action.RIGHT)
+
+
+def test_wheel_commands_of_the_chapter_robot() -> None:
+    cmds = wheel_commands(load_robot_model("chapter-rl"), 5.0, 0.5)
+    assert cmds == [(-5, 5), (5, 5), (5, -5)]

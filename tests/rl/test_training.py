@@ -1,0 +1,84 @@
+"""Training in the simulator through the driver interfaces: seeds, Gaussians, collisions, cs."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+import numpy as np
+import pytest
+from conftest import train_in
+
+from controller.cli.rl import sim_session
+from controller.rl.config import RLConfig
+from controller.rl.evaluate import RandomController, commands_for, run_controller
+from controller.rl.sensing import ColourSectors, fit_cs_scale, red_mask
+from controller.rl.train import TrainResult
+from sim_backend.arena import load_arena
+from sim_backend.world import World
+
+
+def test_same_seed_same_network_other_seed_differs() -> None:
+    a, b, c = train_in("e1", 300, seed=5), train_in("e1", 300, seed=5), train_in("e1", 300, 6)
+    np.testing.assert_array_equal(a.policy.net_c.weights, b.policy.net_c.weights)
+    np.testing.assert_array_equal(a.policy.net_a.centres, b.policy.net_a.centres)
+    assert a.gaussians_c == b.gaussians_c
+    assert (a.policy.net_c.size != c.policy.net_c.size
+            or not np.array_equal(a.policy.net_c.weights, c.policy.net_c.weights))
+
+
+def test_gaussians_are_allocated_and_recorded(short_training: TrainResult) -> None:
+    g = short_training.gaussians_c
+    assert len(g) == 1500
+    assert all(x <= y for x, y in zip(g, g[1:], strict=False))
+    assert g[-1] == short_training.policy.net_c.size >= 10
+    assert short_training.gaussians_a[-1] == short_training.policy.net_a.size >= 2
+
+
+def test_collision_detector_fires_at_every_world_contact() -> None:
+    """The robot's own detector (proximity ≥ 0.97) against the world's contact onsets."""
+    config = RLConfig()
+    robot, camera, probe = sim_session(load_arena("e2"), 3)
+    assert probe is not None
+
+    async def run() -> tuple[list[bool], list[int]]:
+        async with robot, camera:
+            trace = await run_controller(robot, camera, RandomController(
+                commands_for(robot, config), np.random.default_rng(3)), 1500, config, probe)
+        return trace.collided, [s.contacts for s in trace.truth]
+
+    detected, contacts = asyncio.run(run())
+    onsets = [i for i in range(1500) if contacts[i + 1] > contacts[i]]
+    assert len(onsets) >= 5  # random exploration does hit things
+    hits = sum(detected[i] for i in onsets)
+    assert hits / len(onsets) >= 0.9
+
+
+def test_camera_colour_sectors_match_the_colour_range_rays() -> None:
+    """cs from 8 angular sectors of the camera's red mask against the chapter's 25/3·Σ1/d."""
+    arena = load_arena("e2")
+    world = World(arena, seed=0)
+    sectors = ColourSectors(world.model.camera.width, world.model.camera.fov_deg)
+    rng = np.random.default_rng(11)
+    x0, y0, x1, y1 = arena.bounds()
+    pixels, truth = [], []
+    while len(pixels) < 150:
+        x, y = rng.uniform(x0 + 12, x1 - 12), rng.uniform(y0 + 12, y1 - 12)
+        if any(math.hypot(o.x - x, o.y - y) < o.radius + 11 for o in arena.objects):
+            continue
+        world.set_pose(x, y, rng.uniform(-math.pi, math.pi))
+        cs = world.colour_range()
+        if cs.sum() == 0:
+            continue
+        truth.append(cs)
+        pixels.append(sectors.weighted_pixels(red_mask(world.camera(), 100, 1.6)))
+    p, t = np.array(pixels), np.array(truth)
+    scale = fit_cs_scale(p, t)
+    # the shipped scale is the one this fit gives (objects 20 units tall: 25/(f·h) ≈ 0.177)
+    assert scale == pytest.approx(RLConfig().cs_per_pixel, rel=0.05)
+    est = RLConfig().cs_per_pixel * p
+    assert np.corrcoef(est.ravel(), t.ravel())[0, 1] >= 0.95
+    assert np.median(np.abs(est.sum(axis=1) - t.sum(axis=1)) / t.sum(axis=1)) <= 0.3
+    # each sector is the same direction in both: the best-matching sector is on the diagonal
+    corr = np.corrcoef(est.T, t.T)[:8, 8:]
+    assert all(int(np.nanargmax(corr[k])) == k for k in range(8) if t[:, k].any())
