@@ -123,7 +123,7 @@ class ControlLoop:
                 return "stopped"
             if steps is not None and summary.steps >= steps:
                 return "steps"
-            if duration is not None and deadline - t0 > duration + 1e-9:
+            if duration is not None and deadline - t0 >= duration - 1e-9:
                 return "duration"
             await self._one_step(summary, odometry, t0)
             now = self.clock.now()

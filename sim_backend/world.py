@@ -51,7 +51,7 @@ TICK_S = 0.01  # the protocol's speed unit is pulses per 10 ms
 # more and the iterative solver lets the motors push the body through walls (1e7 does).
 MOTOR_FORCE_MARGIN = 2.0
 MAX_TRAVEL_FRACTION = 0.3  # of the body radius per physics step, at max speed
-CONTACT_FRICTION = 0.5  # the body grips what it pushes against rather than gliding round it
+CONTACT_FRICTION = 0.0  # a robot touching a wall can still turn in place (the RL room needs it)
 ROBOT_COLLISION_TYPE = 1
 _INT32 = 2**32
 

@@ -12,9 +12,9 @@ from protocol.robot_model import RobotModel
 
 # Gains per sensor (0 left … 5 right, 6/7 rear) on the normalised readings. FORWARD, in multiples
 # of the cruise speed, slows both wheels for obstacles ahead; TURN, in multiples of `turn_rad_s`,
-# is a turn rate (> 0 turns right) away from the nearer side. TURN's front pair is unequal on purpose: a wall met head-on (equal front
-# readings) turns the robot left — a symmetric vehicle would stall in front of it — which leaves
-# the wall on its right, where find-wall wants it.
+# is a turn rate (> 0 turns right) away from the nearer side. TURN's front pair is unequal on
+# purpose: a wall met head-on (equal front readings) turns the robot left — a symmetric vehicle
+# would stall in front of it — which leaves the wall on its right, where find-wall wants it.
 BRAITENBERG_FORWARD: tuple[float, ...] = (-0.4, -1.2, -1.5, -1.5, -1.2, -0.4, 0.0, 0.0)
 BRAITENBERG_TURN: tuple[float, ...] = (1.0, 3.0, 2.0, -6.0, -3.0, -1.0, 0.0, 0.0)
 

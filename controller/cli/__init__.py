@@ -12,6 +12,7 @@ from controller.cli import rl  # noqa: F401  (khepera rl train|evaluate)
 from controller.cli import arena  # noqa: F401  (khepera arena show|frame|list)
 from controller.cli import config  # noqa: F401  (khepera config check)
 from controller.cli import efsm  # noqa: F401  (khepera efsm synth|train|evaluate)
+from controller.cli import run  # noqa: F401  (khepera run, replay)
 # --- end of subcommand modules -----------------------------------------------------------
 
 __all__ = ["app"]

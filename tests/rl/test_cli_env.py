@@ -64,11 +64,11 @@ def test_gym_env_follows_the_api_and_the_chapters_cost() -> None:
     env = KheperaRLEnv(make_session, max_steps=30)
     try:
         check_env(env, skip_render_check=True)
-        obs, info = env.reset(seed=4)
+        obs, _ = env.reset(seed=4)
         assert obs.shape == (16,) and obs.dtype == np.float32
         rewards, truncated, t = [], False, 0
         while not truncated:
-            obs, reward, terminated, truncated, info = env.step(0)  # turn left in place
+            obs, reward, terminated, truncated, _ = env.step(0)  # turn left in place
             assert not terminated
             rewards.append((reward, obs))
             t += 1

@@ -26,8 +26,9 @@ def test_a_frontal_column_counts_in_a_frontal_sector_with_unit_weight() -> None:
     sectors = ColourSectors(80, 80.0, arc_deg=80.0)  # 8 sectors of 10°, f = 40/tan 40° px
     frame = frame_with(slice(40, 41), slice(20, 40), RED)  # the column just right of centre
     pix = sectors.weighted_pixels(red_mask(frame, 100, 1.6))
-    assert pix.argmax() == 4 and pix.sum() == pytest.approx(20 * np.cos(np.arctan(0.5 / (40 / np.tan(np.radians(40)))))
-                                                            / np.sum(sectors.sector == 4))
+    focal = 40 / np.tan(np.radians(40))
+    expected = 20 * np.cos(np.arctan(0.5 / focal)) / np.sum(sectors.sector == 4)
+    assert pix.argmax() == 4 and pix.sum() == pytest.approx(expected)
 
 
 def test_wide_camera_sectors_follow_the_column_angles() -> None:
@@ -66,7 +67,7 @@ def test_bad_readings_and_frames_are_clear_errors() -> None:
                                [0.0, 1.0, 511 / 1023])
     with pytest.raises(ValueError, match="8 proximity"):
         normalise_proximity([1, 2, 3])
-    with pytest.raises(ValueError, match="0..1023"):
+    with pytest.raises(ValueError, match=r"0\.\.1023"):
         normalise_proximity([0, 0, 0, 0, 0, 0, 0, 2000])
     with pytest.raises(ValueError, match="RGB"):
         red_mask(np.zeros((60, 80), dtype=np.uint8), 100, 1.6)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import itertools
 import math
 
 import numpy as np
@@ -30,7 +31,7 @@ def test_same_seed_same_network_other_seed_differs() -> None:
 def test_gaussians_are_allocated_and_recorded(short_training: TrainResult) -> None:
     g = short_training.gaussians_c
     assert len(g) == 1500
-    assert all(x <= y for x, y in zip(g, g[1:], strict=False))
+    assert all(x <= y for x, y in itertools.pairwise(g))
     assert g[-1] == short_training.policy.net_c.size >= 10
     assert short_training.gaussians_a[-1] == short_training.policy.net_a.size >= 2
 

@@ -124,10 +124,35 @@ def test_chapter_rl_small_robot_does_not_tunnel() -> None:
 
 
 def test_contact_with_an_object() -> None:
+    """Driving at a post: contact begins when the body reaches it (centres 55 mm apart), the
+    body never sinks more than 5 mm into it, and it is counted once (frictionless contacts
+    let the robot slide round the post afterwards, as a round robot does)."""
     obj = {"id": 1, "x": 200.0, "y": 0.0, "radius": 20.0, "height": 60.0, "colour": "red"}
     world = World(arena([(-900, -900, 900, -900), (900, -900, 900, 900), (900, 900, -900, 900),
                          (-900, 900, -900, -900)], [obj]), seed=0)
     world.set_wheel_speeds(60, 60)
-    world.step(1.0)
-    assert world.in_contact and world.collisions == 1
-    assert world.pose[0] == pytest.approx(200 - 20 - 35, abs=2.0)
+    closest, first_contact = math.inf, None
+    for _ in range(60):
+        world.step(0.01)
+        x, y, _ = world.pose
+        gap = math.hypot(200 - x, y)
+        closest = min(closest, gap)
+        if world.in_contact and first_contact is None:
+            first_contact = gap
+    assert first_contact is not None and first_contact == pytest.approx(55.0, abs=5.0)
+    assert closest > 55.0 - 5.0
+    assert world.collisions == 1
+
+
+def test_turning_in_place_while_touching_a_wall() -> None:
+    """A robot pressed against a wall still turns in place (contacts are frictionless)."""
+    world = World(open_room(1000.0), seed=6)
+    world.set_pose(500.0 - 35.0 - 1.0, 0.0, 0.0)
+    world.set_wheel_speeds(30, 30)
+    world.step(0.3)
+    assert world.in_contact
+    a0 = world.pose[2]
+    world.set_wheel_speeds(-20, 20)  # ω = (160 + 160) mm/s / 53 mm ≈ 6.0 rad/s
+    world.step(0.2)
+    turned = world.pose[2] - a0
+    assert turned == pytest.approx(2 * 20 * 8.0 / 53.0 * 0.2, rel=0.1)

@@ -1,0 +1,263 @@
+"""`khepera run`: a behaviour on the simulator or a robot; `khepera replay`: plot a recording."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.live import Live
+from rich.text import Text
+
+from controller.behaviours import CAMERA_BEHAVIOURS, UnknownBehaviour, make_behaviour
+from controller.cli.app import app
+from controller.features import Odometry
+from controller.loop import ControlLoop, LoopSummary, StepObserver, StepRecord
+from controller.recording import RecordingError, RecordingWriter, load_recording, replay_robot
+from controller.telemetry import Telemetry, TelemetryConfig
+from drivers.base import Camera, CameraError, Robot, RobotError
+from drivers.replay import ReplayCamera
+from protocol.robot_model import RobotModelError, load_robot_model
+
+err = Console(stderr=True)
+
+
+@dataclass
+class Rig:
+    """The drivers `run` built, and where they came from (for messages)."""
+
+    robot: Robot
+    camera: Camera | None
+    source: str
+    world: Any = None  # the simulated world, when there is one (it counts collisions)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def build_rig(sim: str | None, port: str | None, camera_url: str | None, robot: str | None,
+              seed: int, baud: int, want_camera: bool) -> Rig:
+    if (sim is None) == (port is None):
+        raise typer.BadParameter("give exactly one of --sim ARENA or --port URL")
+    model = load_robot_model(robot) if robot else None
+    if sim is not None:
+        # The composition root is the one place allowed to know about the simulator.
+        from drivers.sim import SimCamera, SimRobot
+        from sim_backend.arena import load_arena
+        from sim_backend.world import World
+
+        world = World(load_arena(sim), model=model, seed=seed)
+        sim_robot = SimRobot(world, seed=seed)
+        return Rig(sim_robot, SimCamera(world) if want_camera else None, f"sim:{sim}", world)
+    from drivers.camera import OpenCVCamera
+    from drivers.serial import SerialRobot
+
+    assert port is not None
+    serial_robot = SerialRobot(port, model=model or "khepera2", baud=baud)
+    return Rig(serial_robot, OpenCVCamera(camera_url) if camera_url else None, port)
+
+
+class StatusLine:
+    """The live one-line status, refreshed at most `hz` times per wall-clock second."""
+
+    def __init__(self, live: Live | None, hz: float = 4.0) -> None:
+        self.live, self.period, self._next = live, 1.0 / hz, 0.0
+
+    def on_step(self, record: StepRecord) -> None:
+        now = time.monotonic()
+        if self.live is None or now < self._next:
+            return
+        self._next = now + self.period
+        obs, cmd = record.obs, record.command
+        self.live.update(Text(
+            f"t {obs.time:7.2f} s  step {obs.step:6d}  {record.behaviour}/{record.phase}  "
+            f"cmd {cmd.left:4d},{cmd.right:4d}  dist {obs.distance_mm / 1000:6.2f} m  "
+            f"missed {record.missed}"))
+
+    def on_end(self, summary: LoopSummary) -> None:
+        return None
+
+
+def summary_lines(summary: LoopSummary, rig: Rig, telemetry: Telemetry | None,
+                  record: Path | None) -> list[str]:
+    lines = [f"steps: {summary.steps} ({summary.reason})",
+             f"time: {summary.elapsed_s:.2f} s", f"distance: {summary.distance_mm / 1000:.3f} m "
+             "(encoders)", f"missed deadlines: {summary.missed_deadlines}",
+             f"motors stopped: {'yes' if summary.stopped_cleanly else 'NOT CONFIRMED'}"]
+    if rig.world is not None:
+        lines.append(f"collisions: {rig.world.collisions}")
+    if telemetry is not None:
+        lines.append(f"telemetry: {telemetry.published} published, {telemetry.dropped} dropped, "
+                     f"{telemetry.rejected} commands rejected")
+    if record is not None:
+        lines.append(f"recording: {record}")
+    return lines
+
+
+async def _run(loop: ControlLoop, duration: float | None, steps: int | None,
+               telemetry: Telemetry | None) -> LoopSummary:
+    if telemetry is None:
+        return await loop.run(duration=duration, steps=steps)
+    async with telemetry:
+        return await loop.run(duration=duration, steps=steps)
+
+
+@app.command()
+def run(
+    behaviour: Annotated[str, typer.Option("--behaviour", "-b", help="Behaviour name: "
+                         "braitenberg, wall-follow, approach[-red|-green|-blue], find-another, "
+                         "find-wall, idle.")] = "wall-follow",
+    sim: Annotated[str | None, typer.Option("--sim", help="Run in process on this arena.")] = None,
+    port: Annotated[str | None, typer.Option("--port", help="Serial device, pty or pyserial URL "
+                    "(socket://host:port).")] = None,
+    camera: Annotated[str | None, typer.Option("--camera", help="Camera URL or V4L2 index "
+                      "(with --port).")] = None,
+    duration: Annotated[float | None, typer.Option("--duration", min=0.0, help="Seconds to run "
+                        "(on the loop's clock); default: until Ctrl-C.")] = None,
+    steps: Annotated[int | None, typer.Option("--steps", min=0, help="Steps to run.")] = None,
+    record: Annotated[Path | None, typer.Option("--record", help="Write a recording here.")] = None,
+    frames: Annotated[bool, typer.Option("--frames", help="Also record camera frames.")] = False,
+    mqtt: Annotated[str | None, typer.Option("--mqtt", help="mqtt://[user:pass@]host:port or "
+                    "mqtts://… for telemetry and commands.")] = None,
+    robot_id: Annotated[str, typer.Option("--robot-id", help="MQTT topic prefix "
+                        "khepera/<id>/.")] = "khepera",
+    ca_file: Annotated[str | None, typer.Option("--mqtt-ca", help="CA file for TLS.")] = None,
+    mqtt_insecure: Annotated[bool, typer.Option("--mqtt-insecure", help="Do not check the "
+                             "broker's host name (self-signed test brokers).")] = False,
+    rate: Annotated[float, typer.Option("--telemetry-hz", min=0.01, help="Telemetry rate.")] = 5.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the simulated world.")] = 0,
+    robot: Annotated[str | None, typer.Option("--robot", help="Robot preset or JSON file "
+                     "(default: the arena's, or khepera2).")] = None,
+    baud: Annotated[int, typer.Option("--baud", min=1, help="Serial baud rate.")] = 38400,
+    period: Annotated[float | None, typer.Option("--period", min=0.001, help="Control period "
+                      "in s (default: the robot model's).")] = None,
+    status: Annotated[bool, typer.Option("--status/--no-status", help="Live status line.")] = True,
+) -> None:
+    """Run a behaviour until --duration/--steps or Ctrl-C; the motors stop on every exit."""
+    try:
+        rig = build_rig(sim, port, camera, robot, seed, baud,
+                        want_camera=behaviour in CAMERA_BEHAVIOURS or frames or mqtt is not None)
+        chosen = make_behaviour(behaviour, rig.robot.model)
+    except (UnknownBehaviour, RobotModelError, ValueError) as exc:
+        err.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2) from None
+    if behaviour in CAMERA_BEHAVIOURS and rig.camera is None:
+        err.print(f"[red]error:[/red] behaviour {behaviour!r} needs a camera (--camera URL)")
+        raise typer.Exit(2)
+    observers: list[StepObserver] = []
+    period_s = period if period is not None else rig.robot.model.control_period_s
+    if record is not None:
+        observers.append(RecordingWriter(record, rig.robot.model, period_s, frames=frames, meta={
+            "behaviour": behaviour, "source": rig.source, "seed": seed, "argv": sys.argv[1:]}))
+    loop = ControlLoop(rig.robot, chosen, camera=rig.camera, period=period_s, observers=observers)
+    telemetry = None
+    if mqtt is not None:
+        try:
+            config = TelemetryConfig.from_url(mqtt, robot_id=robot_id, rate_hz=rate,
+                                              ca_file=ca_file, tls_insecure=mqtt_insecure)
+        except ValueError as exc:
+            err.print(f"[red]error:[/red] {exc}")
+            raise typer.Exit(2) from None
+        telemetry = Telemetry(config, loop)
+        observers.append(telemetry)
+    live = Live(Text("starting…"), console=err, refresh_per_second=4, transient=True) \
+        if status and err.is_terminal else None
+    observers.append(StatusLine(live))
+    loop.observers = observers
+    code = 0
+    try:
+        if live is not None:
+            live.start()
+        asyncio.run(_run(loop, duration, steps, telemetry))
+    except KeyboardInterrupt:
+        code = 130
+    except (RobotError, CameraError) as exc:
+        err.print(f"[red]error:[/red] {rig.source}: {exc}")
+        code = 1
+    finally:
+        if live is not None:
+            live.stop()
+    for line in summary_lines(loop.summary, rig, telemetry, record):
+        err.print(line)
+    if code:
+        raise typer.Exit(code)
+
+
+@app.command()
+def replay(
+    file: Annotated[Path, typer.Argument(help="A recording written by `khepera run --record`.")],
+    out: Annotated[Path, typer.Option("--out", help="PNG file to write.")] = Path("replay.png"),
+    behaviour: Annotated[str | None, typer.Option("--behaviour", help="Also play the recording "
+                         "through this behaviour and compare its commands.")] = None,
+) -> None:
+    """Plot a recording: trajectory from odometry, sensors and commands over time."""
+    try:
+        recording = load_recording(file)
+    except RecordingError as exc:
+        err.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2) from None
+    if recording.truncated:
+        err.print(f"note: the last line of {file} was cut short; "
+                  f"{len(recording.steps)} complete steps kept")
+    if not recording.steps:
+        err.print(f"[red]error:[/red] {file} holds no steps")
+        raise typer.Exit(2)
+    plot_recording(recording.steps, recording.model, out, str(file))
+    err.print(f"{len(recording.steps)} steps plotted to {out}")
+    if behaviour is not None:
+        robot = replay_robot(recording)
+        cam = ReplayCamera(robot) if behaviour in CAMERA_BEHAVIOURS else None
+        loop = ControlLoop(robot, make_behaviour(behaviour, robot.model), camera=cam,
+                           period=recording.header.period_s)
+        asyncio.run(loop.run(steps=len(robot)))
+        sent = robot.commands[:len(recording.steps)]
+        same = sum(tuple(s.cmd) == c for s, c in zip(recording.steps, sent, strict=True))
+        err.print(f"replayed through {behaviour}: {same}/{len(sent)} commands as recorded")
+
+
+def plot_recording(steps: list[Any], model: Any, out: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    odometry = Odometry(model)
+    xs, ys = [], []
+    for s in steps:
+        pose = odometry.update(tuple(s.enc))
+        xs.append(pose.x)
+        ys.append(pose.y)
+    t = [s.t for s in steps]
+    rows = 4 if any(s.camera for s in steps) else 3
+    fig = plt.figure(figsize=(10, 3 * rows))
+    ax = fig.add_subplot(rows, 2, (1, 3))
+    ax.plot(xs, ys, lw=1)
+    ax.plot(xs[:1], ys[:1], "go", label="start")
+    ax.plot(xs[-1:], ys[-1:], "rs", label="end")
+    ax.set(aspect="equal", xlabel="x mm", ylabel="y mm", title=f"odometry: {title}")
+    ax.legend(loc="best", fontsize="small")
+    ax = fig.add_subplot(rows, 2, (2, 4))
+    for i in range(8):
+        ax.plot(t, [s.prox[i] for s in steps], lw=0.8, label=f"IR {i}")
+    ax.set(xlabel="t s", ylabel="proximity", title="proximity")
+    ax.legend(loc="upper right", fontsize="x-small", ncol=2)
+    ax = fig.add_subplot(rows, 1, 3)
+    ax.plot(t, [s.cmd[0] for s in steps], label="left")
+    ax.plot(t, [s.cmd[1] for s in steps], label="right")
+    ax.set(xlabel="t s", ylabel="speed units", title="wheel commands")
+    ax.legend(loc="upper right", fontsize="small")
+    if rows == 4:
+        ax = fig.add_subplot(rows, 1, 4)
+        for colour in ("red", "green", "blue"):
+            ax.plot(t, [s.camera[colour][0] if s.camera else math.nan for s in steps],
+                    color=colour, label=colour)
+        ax.set(xlabel="t s", ylabel="pixels", title="colour pixels")
+    fig.tight_layout()
+    tmp = out.with_name(out.name + ".tmp.png")
+    fig.savefig(tmp, dpi=80)
+    plt.close(fig)
+    tmp.replace(out)

@@ -1,0 +1,82 @@
+"""Features on synthetic frames and encoder streams, with values worked out by hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller.features import (
+    ColourThreshold,
+    FeatureConfig,
+    Odometry,
+    encoder_delta,
+    extract_features,
+    normalise_proximity,
+)
+from protocol.robot_model import load_robot_model
+
+
+def grey_frame(h: int = 60, w: int = 80) -> np.ndarray:
+    return np.full((h, w, 3), 120, dtype=np.uint8)
+
+
+def test_a_red_rectangle_gives_its_count_fraction_and_centroid() -> None:
+    frame = grey_frame()
+    frame[10:20, 60:80] = (220, 30, 30)  # 10 rows × 20 columns, right edge
+    f = extract_features(frame)
+    red = f.blobs["red"]
+    assert red.count == 200
+    assert red.fraction == pytest.approx(200 / 4800)
+    # Columns 60..79: pixel centres 60.5..79.5, mean 70 → 70/80·2 − 1 = 0.75.
+    assert red.cx == pytest.approx(0.75)
+    # Rows 10..19: centres 10.5..19.5, mean 15 → 15/60·2 − 1 = −0.5.
+    assert red.cy == pytest.approx(-0.5)
+    assert f.blobs["green"].count == 0 and f.blobs["blue"].count == 0
+    assert f.intensities() == pytest.approx((200 / 4800, 0.0, 0.0))
+    assert f.dominant() == "red" and f.dominant(frozenset({"red"})) is None
+
+
+def test_thresholds_reject_dull_and_unsaturated_pixels() -> None:
+    frame = grey_frame()
+    frame[0:5, 0:5] = (80, 10, 10)  # red but below min_level 90
+    frame[5:10, 0:5] = (200, 170, 160)  # light, margin 30 < 50
+    frame[10:12, 0:10] = (20, 30, 200)  # blue: 20 pixels
+    frame[12:15, 0:10] = (40, 210, 60)  # green: 30 pixels
+    f = extract_features(frame)
+    assert [f.blobs[c].count for c in ("red", "green", "blue")] == [0, 30, 20]
+    loose = FeatureConfig(thresholds={"red": ColourThreshold(min_level=70, margin=20),
+                                      "green": ColourThreshold(), "blue": ColourThreshold()})
+    assert extract_features(frame, loose).blobs["red"].count == 25 + 25
+
+
+def test_bad_frames_are_named() -> None:
+    with pytest.raises(ValueError, match="H×W×3 uint8"):
+        extract_features(np.zeros((60, 80), dtype=np.uint8))
+    with pytest.raises(ValueError, match="float"):
+        extract_features(np.zeros((60, 80, 3), dtype=float))
+
+
+def test_normalised_proximity_with_a_noise_floor() -> None:
+    assert normalise_proximity((0, 1023, 511)) == pytest.approx((0.0, 1.0, 511 / 1023))
+    assert normalise_proximity((50, 100, 1023), floor=100) == pytest.approx((0.0, 0.0, 1.0))
+
+
+def test_odometry_straight_turn_and_wrap() -> None:
+    model = load_robot_model("khepera2")  # 0.08 mm/pulse, 53 mm wheel base
+    odo = Odometry(model)
+    odo.update((0, 0))
+    pose = odo.update((1250, 1250))  # 1250 · 0.08 = 100 mm straight ahead
+    assert (pose.x, pose.y, pose.theta) == pytest.approx((100.0, 0.0, 0.0))
+    quarter = model.turn_pulses(math.pi / 2)  # 26.5·π/2/0.08 ≈ 520.3 pulses
+    pose = odo.update((1250 - round(quarter), 1250 + round(quarter)))
+    assert pose.theta == pytest.approx(math.pi / 2, abs=2e-3)
+    assert (pose.x, pose.y) == pytest.approx((100.0, 0.0), abs=1e-6)
+    assert odo.distance_mm == pytest.approx(100.0)
+    # Counters are int32 on the robot: crossing 2^31 must read as a small forward step.
+    assert encoder_delta(-(2**31) + 5, 2**31 - 5) == 10
+    odo2 = Odometry(model)
+    odo2.update((2**31 - 100, 2**31 - 100))
+    pose = odo2.update((-(2**31) + 150, -(2**31) + 150))  # +250 pulses = 20 mm
+    assert pose.x == pytest.approx(20.0)
