@@ -12,6 +12,10 @@ Time:
   each answered line (valid or not). Two runs with the same seed and the same command lines
   give identical replies, whatever the timing of the client.
 
+Faults (`faults`, see `sim_backend.faults`): every reply line of every connection passes
+through one seeded `FaultInjector` on its way out (after pacing); `close_after_s` unplugs the
+pty. The counts are logged when the emulator closes.
+
 Pacing (`baud`): one character costs 11 bit times in each direction (start + 8 data + 2 stop).
 A command is executed when its last character would have arrived, and a reply is written when
 its last character would have left, with back-to-back characters on each wire.
@@ -25,12 +29,14 @@ import errno
 import logging
 import math
 import os
+import time
 import tty
 from collections.abc import Callable
 from pathlib import Path
 
 from protocol import DEFAULT_ERROR_FORMS, BadLine, Command, ErrorForms, RobotSession
 from sim_backend.camera_stream import CameraStream
+from sim_backend.faults import FaultInjector
 from sim_backend.firmware import TICK_S, Firmware
 
 log = logging.getLogger(__name__)
@@ -57,7 +63,7 @@ class Channel:
 
     def __init__(self, emulator: Emulator, sink: Callable[[bytes], None], name: str) -> None:
         self.emulator = emulator
-        self.sink = sink
+        self.sink = emulator.faults.wrap(sink) if emulator.faults is not None else sink
         self.name = name
         self.session = RobotSession(emulator.forms)
         self._in = Wire(emulator.baud)
@@ -130,6 +136,7 @@ class PtyLink:
         os.symlink(self.slave_name, tmp)
         os.replace(tmp, link)
         self._backlog = bytearray()
+        self._closed = False
         self._loop = asyncio.get_running_loop()
         self.channel = Channel(emulator, self._write, f"pty {self.slave_name}")
         self._loop.add_reader(self.master, self._readable)
@@ -146,6 +153,8 @@ class PtyLink:
             self.channel.feed(data)
 
     def _write(self, data: bytes) -> None:
+        if self._closed:  # a delayed reply released after an unplug goes nowhere
+            return
         was_empty = not self._backlog
         self._backlog += data
         if len(self._backlog) > MAX_BACKLOG:
@@ -169,6 +178,7 @@ class PtyLink:
             self._loop.remove_writer(self.master)
 
     def close(self) -> None:
+        self._closed = True
         self.channel.close()
         self._loop.remove_reader(self.master)
         self._loop.remove_writer(self.master)
@@ -216,7 +226,8 @@ class Emulator:
     def __init__(self, firmware: Firmware, *, link: Path, tcp: tuple[str, int] | None = None,
                  camera: tuple[str, int] | None = None, baud: int | None = None,
                  speed: float = 1.0, lockstep: bool = False,
-                 forms: ErrorForms = DEFAULT_ERROR_FORMS) -> None:
+                 forms: ErrorForms = DEFAULT_ERROR_FORMS,
+                 faults: FaultInjector | None = None) -> None:
         if speed <= 0:
             raise ValueError(f"speed factor must be positive, got {speed}")
         if baud is not None and baud <= 0:
@@ -228,6 +239,8 @@ class Emulator:
         self.speed = speed
         self.lockstep = lockstep
         self.forms = forms
+        self.faults = faults
+        self._unplug: asyncio.TimerHandle | None = None
         self.camera = CameraStream(*camera) if camera is not None else None
         self.pty: PtyLink | None = None
         self.tcp_port: int | None = None
@@ -239,6 +252,8 @@ class Emulator:
         loop = asyncio.get_running_loop()
         self._t0 = loop.time() - self.firmware.time / self.speed
         self.pty = PtyLink(self, self.link)
+        if self.faults is not None and self.faults.spec.close_after_s is not None:
+            self._unplug = loop.call_later(self.faults.spec.close_after_s, self.unplug)
         if self.tcp is not None:
             self._server = await loop.create_server(lambda: _TcpClient(self), *self.tcp)
             self.tcp_port = self._server.sockets[0].getsockname()[1]
@@ -257,7 +272,24 @@ class Emulator:
         finally:
             await self.close()
 
+    def unplug(self) -> None:
+        """Close the pty and remove its link, as when a USB-serial adapter is pulled out."""
+        if self.pty is None:
+            return
+        self.pty.close()
+        self.pty = None
+        if self.faults is not None:
+            self.faults.counts.closed += 1
+        # Wall-clock time, so a test in another process can time its reaction to the unplug.
+        log.warning("fault: port %s unplugged at unix time %.3f", self.link, time.time())
+
     async def close(self) -> None:
+        if self._unplug is not None:
+            self._unplug.cancel()
+            self._unplug = None
+        if self.faults is not None:
+            log.info("faults injected (%s): %s", self.faults.spec.describe(),
+                     self.faults.counts.describe())
         if self.pty is not None:
             self.pty.close()
             self.pty = None

@@ -1,31 +1,97 @@
-"""`khepera efsm synth|train|evaluate`: the EFSM learner (issue 6).
+"""`khepera efsm explore|synth|train|evaluate`: the EFSM learner (issue 6).
 
-`synth` explores the hand-written chapter-like EFSM (`controller.efsm.graph.chapter_graph`);
-exploring a simulated arena or the real robot (`explore`) needs the branching-point detector
-and decision behaviours wired to the drivers, which is not done yet. `evaluate --graph chapter`
-uses that machine as ground truth.
+`explore` drives the branching-point agent on a simulated arena (`--arena`) or on a robot
+(`--port` + `--camera`) with random decisions; `synth` walks the hand-written chapter-like
+machine. `evaluate --arena A` scores a model on a held-out simulated exploration against the
+simulator's ground truth (the true EFSM graph); `--graph chapter` against the synthetic one.
 """
 
 from __future__ import annotations
 
+import asyncio
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import typer
 
 from controller.cli.app import app
+from controller.efsm.agent import BranchingAgent
 from controller.efsm.dataset import DatasetError, load_dataset, save_dataset, write_text_atomic
+from controller.efsm.explore import dataset_meta, explore, random_decider
 from controller.efsm.graph import chapter_graph
+from controller.efsm.heldout import sim_evaluation
 from controller.efsm.modelfile import ModelFileError, load_model, save_model
 from controller.efsm.preprocess import drop_reobservations
 from controller.efsm.report import evaluation_report
 from controller.efsm.train import TrainConfig, make_model, train
+from controller.efsm.truth import Landmark, SimGroundTruth
+from controller.features import COLOURS
+
+
+def sim_truth(arena: str, seed: int, camera_noise: float | None = None) -> SimGroundTruth:
+    """The composition root's one place that builds a simulated robot for the EFSM agent."""
+    from drivers.sim import SimCamera, SimRobot
+    from sim_backend.arena import ArenaError, load_arena
+    from sim_backend.world import World
+
+    try:
+        spec = load_arena(arena)
+    except ArenaError as e:
+        raise typer.BadParameter(str(e), param_hint="--arena") from None
+    world = World(spec, seed=seed)
+    if camera_noise is not None:
+        model = world.model.model_copy(update={"camera": world.model.camera.model_copy(
+            update={"noise_sigma": camera_noise})})
+        world = World(spec, model=model, seed=seed)
+    robot = SimRobot(world, seed=seed)
+    marks = [Landmark(o.id, COLOURS[int(np.argmax(o.colour))], o.x, o.y) for o in spec.objects]
+    return SimGroundTruth(BranchingAgent(robot, SimCamera(world)), robot,
+                          lambda: world.pose, marks)
+
+
+def robot_agent(port: str, camera: str) -> BranchingAgent:
+    from drivers.camera import OpenCVCamera
+    from drivers.serial import SerialRobot
+
+    return BranchingAgent(SerialRobot(port), OpenCVCamera(camera))
+
 
 efsm_app = typer.Typer(help="Embedded Flow State Machine: explore, train, evaluate.",
                        no_args_is_help=True)
 app.add_typer(efsm_app, name="efsm")
+
+
+@efsm_app.command("explore")
+def explore_cmd(
+    out: Annotated[Path, typer.Option(help="dataset file to write (JSON), after every BP")],
+    arena: Annotated[str | None, typer.Option(help="simulated arena (name or JSON file)")
+                     ] = None,
+    port: Annotated[str | None, typer.Option(help="serial port or URL of a robot")] = None,
+    camera: Annotated[str | None, typer.Option(help="camera URL (with --port)")] = None,
+    branching_points: Annotated[int, typer.Option(min=1)] = 101,
+    seed: Annotated[int, typer.Option()] = 0,
+) -> None:
+    """Random decisions at branching points; Ctrl-C keeps every BP recorded so far."""
+    rng = np.random.default_rng(seed)
+
+    async def go() -> int:
+        if arena is not None:
+            truth = sim_truth(arena, seed)
+            agent, labeller, source = truth.agent, truth.label, f"sim:{arena}"
+        elif port is not None and camera is not None:
+            agent, labeller, source = robot_agent(port, camera), None, f"serial:{port}"
+        else:
+            raise typer.BadParameter("give --arena, or --port and --camera")
+        async with agent:
+            data = await explore(agent, branching_points, random_decider(rng),
+                                 dataset_meta(agent, source, seed), out=out, labeller=labeller,
+                                 progress=True)
+        return len(data)
+
+    n = asyncio.run(go())
+    typer.echo(f"wrote {n} branching points to {out}")
 
 
 @efsm_app.command("synth")
@@ -73,7 +139,10 @@ def train_cmd(
 @efsm_app.command("evaluate")
 def evaluate_cmd(
     model_path: Annotated[Path, typer.Option("--model", help="model file")],
-    graph: Annotated[str, typer.Option(help="ground-truth machine: chapter")] = "chapter",
+    arena: Annotated[str | None, typer.Option(help="simulated arena: ground truth from the "
+                                              "simulator")] = None,
+    graph: Annotated[str, typer.Option(help="synthetic ground truth (without --arena)")
+                     ] = "chapter",
     seed: Annotated[int, typer.Option(help="seed of the held-out exploration")] = 1,
     branching_points: Annotated[int, typer.Option(min=10)] = 60,
     horizon: Annotated[int, typer.Option(min=1, max=10)] = 5,
@@ -83,6 +152,16 @@ def evaluate_cmd(
     out: Annotated[Path | None, typer.Option(help="also write the report here")] = None,
 ) -> None:
     """Closed-loop multi-step evaluation of all 2^horizon programs against ground truth."""
+    if arena is not None:
+        try:
+            model, train_data, info = load_model(model_path)
+        except ModelFileError as e:
+            raise typer.BadParameter(str(e)) from None
+        report = asyncio.run(_sim_evaluate(model, train_data, arena, seed, horizon,
+                                           branching_points))
+        report["train_info"] = info
+        _emit(report, as_json, out)
+        return
     if graph != "chapter":
         raise typer.BadParameter(f"graph {graph!r}: only 'chapter' is available")
     try:
@@ -98,6 +177,10 @@ def evaluate_cmd(
 
     report = evaluation_report(model, train_data, test, truth, horizon=horizon, progress=True)
     report["test"] = {"graph": graph, "seed": seed, "noise_s": noise_s, "miss": miss}
+    _emit(report, as_json, out)
+
+
+def _emit(report: dict[str, Any], as_json: bool, out: Path | None) -> None:
     text = json.dumps(report, indent=1)
     if out is not None:
         write_text_atomic(out, text)
@@ -106,3 +189,11 @@ def evaluate_cmd(
     else:
         for h, m in report["horizons"].items():
             typer.echo(f"horizon {h}: mse {m['mse']:.4f} symbols {m['symbol_accuracy']:.2f}")
+
+
+async def _sim_evaluate(model: Any, train_data: Any, arena: str, seed: int, horizon: int,
+                        n: int) -> dict[str, Any]:
+    ev = await sim_evaluation(model, train_data, lambda sd, noise: sim_truth(arena, sd, noise),
+                              f"sim:{arena}", seed, horizon, n, progress=True)
+    await ev.held.truth.agent.__aexit__(None, None, None)
+    return ev.report

@@ -59,18 +59,9 @@ def _segment_distance(px: float, py: float, ax: float, ay: float, bx: float, by:
     return math.hypot(px - ax - t * dx, py - ay - t * dy)
 
 
-def frictionless_contacts(world: World) -> World:
-    """Workaround: the world's contact friction (0.5) stops a robot that touches a wall from
-    turning in place, so after one collision only forward moves remain and the chapter's
-    left/right actions do nothing; the chapter's robot turns freely. Zero friction restores it."""
-    for shape in world.space.shapes:
-        shape.friction = 0.0
-    return world
-
-
 def sim_session(arena: Arena, seed: int, random_start: bool = True) -> Session:
     """A fresh world for `seed` (start pose drawn from the seed unless `random_start` is off)."""
-    world = frictionless_contacts(World(arena, seed=seed))
+    world = World(arena, seed=seed)
     if random_start:
         world.set_pose(*free_pose(arena, world.model.body_radius_mm, np.random.default_rng(seed)))
     red = [o for o in arena.objects if o.is_red]

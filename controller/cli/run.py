@@ -25,7 +25,7 @@ from drivers.base import Camera, CameraError, Robot, RobotError
 from drivers.replay import ReplayCamera
 from protocol.robot_model import RobotModelError, load_robot_model
 
-err = Console(stderr=True)
+err = Console(stderr=True, highlight=False)
 
 
 @dataclass
@@ -74,9 +74,9 @@ class StatusLine:
         self._next = now + self.period
         obs, cmd = record.obs, record.command
         self.live.update(Text(
-            f"t {obs.time:7.2f} s  step {obs.step:6d}  {record.behaviour}/{record.phase}  "
-            f"cmd {cmd.left:4d},{cmd.right:4d}  dist {obs.distance_mm / 1000:6.2f} m  "
-            f"missed {record.missed}"))
+            f"t {obs.time:7.1f}s #{obs.step:<6d} {record.behaviour}/{record.phase} "
+            f"cmd {cmd.left:4d},{cmd.right:4d} {obs.distance_mm / 1000:6.2f}m "
+            f"missed {record.missed}", no_wrap=True, overflow="ellipsis"))
 
     def on_end(self, summary: LoopSummary) -> None:
         return None

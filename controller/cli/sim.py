@@ -15,6 +15,7 @@ from protocol import DEFAULT_ERROR_FORMS, ErrorForms, load_robot_model
 from protocol.robot_model import RobotModelError
 from sim_backend.arena import ArenaError, load_arena
 from sim_backend.emulator import Emulator
+from sim_backend.faults import FaultInjector, FaultSpecError, fault_rng, parse_faults
 from sim_backend.firmware import Firmware, firmware_rng
 from sim_backend.world import World
 
@@ -52,9 +53,17 @@ def sim(
                              "command letter.")] = DEFAULT_ERROR_FORMS.unknown_command,
     error_reply: Annotated[str, typer.Option("--error-reply", help="Reply to a bad or "
                            "over-long command line.")] = DEFAULT_ERROR_FORMS.protocol_error,
+    faults: Annotated[str | None, typer.Option("--faults", help="Inject faults into replies, "
+                      "e.g. drop=0.05,corrupt=0.05,truncate=0.02,delay=0.02@0.3,garbage=0.01,"
+                      "close=12.5 (rates per reply; delay RATE@SECONDS; close after SECONDS "
+                      "unplugs the pty). See sim_backend/faults.py.")] = None,
 ) -> None:
     """Serve a simulated Khepera on a pty (and TCP, and its camera) until SIGINT/SIGTERM."""
     tcp_addr = parse_host_port(tcp, "--tcp") if tcp else None
+    try:
+        injector = FaultInjector(parse_faults(faults), fault_rng(seed)) if faults else None
+    except FaultSpecError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--faults") from None
     camera_addr = parse_host_port(camera, "--camera") if camera else None
     for text, option in ((unknown_reply, "--unknown-reply"), (error_reply, "--error-reply")):
         if not text.isascii() or not text.isprintable() or not text:
@@ -73,7 +82,7 @@ def sim(
     forms = ErrorForms(unknown_command=unknown_reply, protocol_error=error_reply)
     firmware = Firmware(world, forms=forms, rng=firmware_rng(seed))
     emulator = Emulator(firmware, link=link, tcp=tcp_addr, camera=camera_addr, baud=baud,
-                        speed=speed, lockstep=lockstep, forms=forms)
+                        speed=speed, lockstep=lockstep, forms=forms, faults=injector)
     asyncio.run(_serve(emulator, world_arena.name))
 
 
@@ -89,8 +98,9 @@ async def _serve(emulator: Emulator, arena_name: str) -> None:
         raise typer.BadParameter(str(exc)) from None
     model = emulator.firmware.model
     mode = "lock-step, 10 ms per command" if emulator.lockstep else f"speed x{emulator.speed:g}"
+    faults = f", faults {emulator.faults.spec.describe()}" if emulator.faults else ""
     print(f"serving {model.name} in arena {arena_name!r} ({mode}, "
-          f"baud {emulator.baud or 'unpaced'})", flush=True)
+          f"baud {emulator.baud or 'unpaced'}{faults})", flush=True)
     for line in emulator.describe():
         print(line, flush=True)
     print("ready", flush=True)

@@ -86,12 +86,15 @@ class FakeRobot(Robot):
         return Version("fake", "fake")
 
 
+FORWARD = WheelCommand(10, 10)
+
+
 class Scripted(Behaviour):
     """Fixed command; `hook(obs)` runs first each step (to raise, or to advance the clock)."""
 
     name = "scripted"
 
-    def __init__(self, model: RobotModel, command: WheelCommand = WheelCommand(10, 10),
+    def __init__(self, model: RobotModel, command: WheelCommand = FORWARD,
                  hook: Callable[[Observation], None] | None = None) -> None:
         super().__init__(model)
         self.command, self.hook = command, hook
@@ -160,8 +163,18 @@ def right_clearance(pose: tuple[float, float, float], arena: object, body_radius
             best = min(best, float(np.hypot(px[mask], py[mask]).min()))
     if include_objects:
         for o in arena.objects:  # type: ignore[attr-defined]
-            bearing = math.degrees((math.atan2(o.y - y, o.x - x) - th + math.pi)
-                                   % (2 * math.pi) - math.pi)
-            if -150 <= bearing <= -30:
+            angle = math.degrees((math.atan2(o.y - y, o.x - x) - th + math.pi)
+                                 % (2 * math.pi) - math.pi)
+            if -150 <= angle <= -30:
                 best = min(best, math.hypot(o.x - x, o.y - y) - o.radius)
     return best - body_radius
+
+
+class RealTimeClock:
+    """The event loop's monotonic time (a wall clock, without `time` imports in tests)."""
+
+    def now(self) -> float:
+        return asyncio.get_running_loop().time()
+
+    async def sleep_until(self, deadline: float) -> None:
+        await asyncio.sleep(max(0.0, deadline - self.now()))

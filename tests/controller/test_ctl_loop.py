@@ -9,7 +9,7 @@ import pytest
 from controller.behaviours import WheelCommand
 from controller.loop import ControlLoop
 from drivers.base import RobotDisconnected
-from tests.controller.helpers import Collect, FakeRobot, ManualClock, Scripted
+from tests.controller.helpers import Collect, FakeRobot, ManualClock, RealTimeClock, Scripted
 
 PERIOD = 0.05
 
@@ -84,7 +84,7 @@ async def test_keyboard_interrupt_stops_motors() -> None:
 
 async def test_cancellation_stops_motors() -> None:
     robot = FakeRobot()
-    robot.clock = real = _RealTimeClock()
+    robot.clock = real = RealTimeClock()
     loop = ControlLoop(robot, Scripted(robot.model), clock=real)
     task = asyncio.create_task(loop.run())
     await asyncio.sleep(0.12)
@@ -133,10 +133,3 @@ async def test_request_stop_ends_the_run() -> None:
     summary = await loop.run()
     assert summary.steps == 5 and summary.reason == "stopped"
 
-
-class _RealTimeClock:
-    def now(self) -> float:
-        return asyncio.get_running_loop().time()
-
-    async def sleep_until(self, deadline: float) -> None:
-        await asyncio.sleep(max(0.0, deadline - self.now()))

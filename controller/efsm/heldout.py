@@ -1,0 +1,127 @@
+"""Evaluation on a held-out simulated exploration against the simulator's ground truth.
+
+The held-out run saves the simulator at every recorded BP; the true EFSM graph is completed
+from each of them, and the truth of a program from BP t is the graph's rollout from the true
+state of t. Robustness runs (camera noise raised; 10 % of observations missed) are scored
+against the same graph, from their starts whose state the graph knows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Awaitable, Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from controller.efsm.dataset import EfsmDataset
+from controller.efsm.evaluate import GroundTruth, horizon_metrics
+from controller.efsm.explore import dataset_meta, explore, random_decider
+from controller.efsm.forecaster import Forecaster, IntArray, all_programs
+from controller.efsm.graph import EfsmGraph
+from controller.efsm.report import evaluation_report
+from controller.efsm.symbols import SymbolScheme
+from controller.efsm.truth import Saved, SimGroundTruth
+
+#: (seed, camera noise σ or None for the preset's) → a ground-truth rig, drivers not yet open.
+TruthFactory = Callable[[int, float | None], SimGroundTruth]
+
+
+@dataclass
+class HeldOut:
+    truth: SimGroundTruth
+    data: EfsmDataset
+    saved: list[Saved] = field(default_factory=list)
+
+
+async def held_out_run(truth: SimGroundTruth, n: int, seed: int, source: str,
+                       miss: float = 0.0, progress: bool = False) -> HeldOut:
+    """n BPs with random decisions (from `seed`), the simulator saved at each; drivers open."""
+    saved: list[Saved] = []
+    data = await explore(truth.agent, n, random_decider(np.random.default_rng(seed)),
+                         dataset_meta(truth.agent, source, seed, miss=miss),
+                         labeller=truth.label, on_point=lambda i, e: saved.append(truth.save()),
+                         miss=miss, miss_rng=np.random.default_rng(seed + 7919),
+                         progress=progress)
+    return HeldOut(truth, data, saved)
+
+
+async def complete_graph(held: HeldOut, progress: bool = False) -> EfsmGraph:
+    for s in held.saved:
+        if held.truth.start is None:
+            held.truth.load(s)
+            await held.truth.explore_from_here(progress=progress)
+        await held.truth.ensure(s)
+    return held.truth.graph()
+
+
+def graph_truth(graph: EfsmGraph, data: EfsmDataset) -> GroundTruth:
+    def truth(t: int, programs: IntArray) -> np.ndarray:
+        return np.stack([graph.truth(data.points[t].state or "", p) for p in programs])
+    return truth
+
+
+def known_starts(graph: EfsmGraph, data: EfsmDataset, horizon: int, warmup: int) -> list[int]:
+    """Starts from which every program of the horizon can be rolled out on the graph."""
+    progs = all_programs(horizon)
+    ok = []
+    for t in range(warmup, len(data)):
+        try:
+            graph_truth(graph, data)(t, progs)
+        except KeyError:
+            continue
+        ok.append(t)
+    return ok
+
+
+@dataclass
+class Evaluation:
+    report: dict[str, Any]
+    held: HeldOut
+    graph: EfsmGraph
+
+
+async def _opened(factory: TruthFactory, seed: int, noise: float | None,
+                  body: Callable[[SimGroundTruth], Awaitable[Any]]) -> Any:
+    truth = factory(seed, noise)
+    async with truth.agent:
+        return await body(truth)
+
+
+async def sim_evaluation(model: Forecaster, train_data: EfsmDataset, factory: TruthFactory,
+                         source: str, seed: int, horizon: int = 5, n: int = 60,
+                         noise_sigma: float = 16.0, miss: float = 0.1, warmup: int = 3,
+                         progress: bool = False) -> Evaluation:
+    """The issue-6 report on a held-out run of `seed`, plus robustness runs.
+
+    The main rig's drivers stay open in the returned `held` (for planning from its BPs)."""
+    truth = factory(seed, None)
+    await truth.agent.__aenter__()
+    held = await held_out_run(truth, n, seed, source, progress=progress)
+    graph = await complete_graph(held, progress)
+    starts = known_starts(graph, held.data, horizon, warmup)
+    report = evaluation_report(model, train_data, held.data,  # type: ignore[arg-type]
+                               graph_truth(graph, held.data), horizon=horizon, warmup=warmup,
+                               progress=progress)
+    scheme = SymbolScheme.from_meta(train_data.meta)
+
+    async def robust(noise: float | None, p_miss: float, rseed: int) -> dict[str, Any]:
+        async def body(t: SimGroundTruth) -> dict[str, Any]:
+            h = await held_out_run(t, n, rseed, source, miss=p_miss, progress=progress)
+            ok = known_starts(graph, h.data, horizon, warmup)
+            return {"starts": len(ok), "horizons": horizon_metrics(
+                model, h.data, graph_truth(graph, h.data), horizon, ok, scheme) if ok else {}}
+        return dict(await _opened(factory, rseed, noise, body))
+
+    report["robustness"] = {
+        "camera_noise": {"sigma": noise_sigma, **await robust(noise_sigma, 0.0, seed + 1000)},
+        "missed_observations": {"p": miss, **await robust(None, miss, seed + 2000)},
+    }
+    report["test"] = {"source": source, "seed": seed, "branching_points": n,
+                      "graph_states": len(graph.outputs), "graph_complete": truth.complete(),
+                      "starts_known": len(starts), "segments_simulated": truth.segments}
+    return Evaluation(report, held, graph)
+
+
+def symbol_names(graph: EfsmGraph) -> Sequence[str]:
+    return sorted({graph.symbol(s) for s in graph.outputs})

@@ -1,0 +1,173 @@
+"""Ground truth from a simulated robot: "what if" rollouts and the true EFSM graph of an arena.
+
+At a branching point the simulator (world + firmware) and the agent are saved, a motor
+program is executed through the real behaviours, the true (s, d) of each following BP is
+recorded, and everything is restored. Exploring every decision from every state met this way
+(breadth first) gives the arena's true EFSM graph. A state is named by what the robot saw and
+where it stood: "O1sw" is object 1 *observed* with the robot to its south-west, "R3n" object 3
+*reached* from the north (compass sectors of the bearing from the object to the robot).
+
+This is simulation-only tooling by nature; it gets the simulator through a small interface
+(`Snapshotable` and a pose callable) from the composition root.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from rich.progress import BarColumn, Progress, TextColumn
+
+from controller.efsm.agent import AgentState, BPEvent, BranchingAgent
+from controller.efsm.forecaster import FloatArray
+from controller.efsm.graph import EfsmGraph, Transition
+
+Pose3 = tuple[float, float, float]
+COMPASS = ("e", "ne", "n", "nw", "w", "sw", "s", "se")
+
+
+class Snapshotable(Protocol):
+    def snapshot(self) -> Any: ...
+
+    def restore(self, state: Any) -> None: ...
+
+
+@dataclass(frozen=True)
+class Landmark:
+    id: int
+    colour: str
+    x: float  # mm
+    y: float
+
+
+@dataclass(frozen=True)
+class Saved:
+    sim: Any
+    agent: AgentState
+
+
+def state_name(event: BPEvent, pose: Pose3, landmarks: Sequence[Landmark]) -> str:
+    """'O<id><sector>' or 'R<id><sector>' for the object of the event's colour nearest the robot."""
+    same = [m for m in landmarks if m.colour == event.colour]
+    if not same:
+        raise ValueError(f"no landmark of colour {event.colour!r} in the arena")
+    mark = min(same, key=lambda m: math.hypot(pose[0] - m.x, pose[1] - m.y))
+    bearing = math.atan2(pose[1] - mark.y, pose[0] - mark.x)
+    sector = COMPASS[round(bearing / (math.pi / 4)) % 8]
+    return f"{'O' if event.kind == 'observed' else 'R'}{mark.id}{sector}"
+
+
+class SimGroundTruth:
+    """Rollouts and the true graph for an agent on a simulated robot (drivers open)."""
+
+    def __init__(self, agent: BranchingAgent, sim: Snapshotable, pose: Callable[[], Pose3],
+                 landmarks: Sequence[Landmark]) -> None:
+        self.agent, self.sim, self.pose, self.landmarks = agent, sim, pose, list(landmarks)
+        self.outputs: dict[str, tuple[float, ...]] = {}
+        self.positions: dict[str, Pose3] = {}
+        self.transitions: dict[tuple[str, int], Transition] = {}
+        self.saved: dict[str, Saved] = {}
+        self.start: str | None = None
+        self.segments = 0  # simulated segments driven (a measure of cost)
+
+    def label(self, event: BPEvent) -> tuple[str, Pose3]:
+        pose = self.pose()
+        return state_name(event, pose, self.landmarks), pose
+
+    def save(self) -> Saved:
+        return Saved(self.sim.snapshot(), self.agent.save())
+
+    def load(self, saved: Saved) -> None:
+        self.sim.restore(saved.sim)
+        self.agent.load(saved.agent)
+
+    async def rollout(self, program: Sequence[int]) -> tuple[FloatArray, list[str]]:
+        """From the agent's current BP: the true (s, d) after each decision, and the states.
+        The simulator and the agent are left exactly as they were."""
+        here = self.save()
+        rows, states = [], []
+        try:
+            for a in program:
+                event = await self.agent.next_bp(int(a))
+                self.segments += 1
+                rows.append([*event.s, event.d])
+                states.append(self.label(event)[0])
+        finally:
+            self.load(here)
+        return np.array(rows, dtype=np.float64), states
+
+    def _note(self, state: str, event: BPEvent, pose: Pose3) -> bool:
+        """Remember a state's output and a saved world in it; True when it is new."""
+        if state in self.outputs:
+            return False
+        self.outputs[state] = event.s
+        self.positions[state] = pose
+        self.saved[state] = self.save()
+        return True
+
+    async def explore_from_here(self, max_states: int = 80, progress: bool = False) -> None:
+        """Breadth-first over both decisions from the agent's current BP; the simulator and
+        the agent are restored afterwards. Adds to what is already known."""
+        last = self.agent.state.last
+        if last is None:
+            raise RuntimeError("drive the agent to a branching point before building the graph")
+        here = self.save()
+        root, pose = self.label(last)
+        self.start = self.start or root
+        queue: deque[str] = deque()
+        self._note(root, last, pose)
+        if any((root, a) not in self.transitions for a in (0, 1)):
+            queue.append(root)
+        try:
+            with Progress(TextColumn("true EFSM graph"), BarColumn(),
+                          TextColumn("{task.fields[states]} states"), disable=not progress,
+                          transient=True) as bar:
+                task = bar.add_task("graph", total=None, states=len(self.outputs))
+                while queue:
+                    state = queue.popleft()
+                    for a in (0, 1):
+                        if (state, a) in self.transitions:
+                            continue
+                        self.load(self.saved[state])
+                        event = await self.agent.next_bp(a)
+                        self.segments += 1
+                        target, tpose = self.label(event)
+                        self.transitions[(state, a)] = Transition(target, event.d)
+                        self._note(target, event, tpose)
+                        if target not in queue and len(self.outputs) <= max_states and \
+                                any((target, b) not in self.transitions for b in (0, 1)):
+                            queue.append(target)
+                    bar.update(task, states=len(self.outputs))
+        finally:
+            self.load(here)
+
+    async def ensure(self, saved: Saved, max_states: int = 80) -> str:
+        """Make sure the graph covers the state saved in `saved` (a BP of another run): explore
+        from there what is unknown. Returns that state's name; leaves the simulator and the
+        agent as they were."""
+        here = self.save()
+        try:
+            self.load(saved)
+            last = self.agent.state.last
+            if last is None:
+                raise RuntimeError("the saved agent has not reached a branching point")
+            state = self.label(last)[0]
+            if any((state, a) not in self.transitions for a in (0, 1)):
+                await self.explore_from_here(max_states)
+        finally:
+            self.load(here)
+        return state
+
+    def graph(self) -> EfsmGraph:
+        """The graph of what is known, closed: a state whose decisions were never explored
+        (the state cap) keeps no outgoing arcs."""
+        if self.start is None:
+            raise RuntimeError("no graph yet: call explore_from_here first")
+        return EfsmGraph(dict(self.outputs), dict(self.transitions), self.start)
+
+    def complete(self) -> bool:
+        return all((s, a) in self.transitions for s in self.outputs for a in (0, 1))

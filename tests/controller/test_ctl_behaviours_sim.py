@@ -1,0 +1,148 @@
+"""The behaviours in simulation, with the issue's numbers, over several seeds and start poses.
+
+Ground truth (collisions, true pose) comes from the world; the behaviours only see sensors.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from controller.behaviours import Behaviour, make_behaviour
+from controller.loop import ControlLoop, StepRecord
+from drivers.sim import SimCamera, SimRobot
+from sim_backend.arena import load_arena
+from sim_backend.world import World
+from tests.controller.helpers import free_pose, right_clearance
+
+pytestmark = pytest.mark.slow
+
+
+class Track:
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.poses: list[tuple[float, float, float]] = []
+        self.phases: list[str] = []
+
+    def on_step(self, record: StepRecord) -> None:
+        self.poses.append(self.world.pose)
+        self.phases.append(record.phase)
+
+    def on_end(self, summary: object) -> None:
+        return None
+
+
+async def drive(arena: str, behaviour: str, steps: int, seed: int,
+                pose: tuple[float, ...] | None = None,
+                camera: bool = False) -> tuple[World, Track, Behaviour]:
+    world = World(load_arena(arena), seed=seed)
+    if pose is None:
+        pose = free_pose(world.arena, world.model.body_radius_mm, np.random.default_rng(seed), 10)
+    world.set_pose(*pose)
+    robot = SimRobot(world, seed=seed)
+    chosen = make_behaviour(behaviour, robot.model)
+    track = Track(world)
+    await ControlLoop(robot, chosen, camera=SimCamera(world) if camera else None,
+                      observers=[track]).run(steps=steps)
+    return world, track, chosen
+
+
+def path_length(poses: list[tuple[float, float, float]]) -> float:
+    return sum(math.dist(a[:2], b[:2]) for a, b in itertools.pairwise(poses))
+
+
+def object_distance(world: World, colour: str) -> float:
+    """Centre-to-surface distance from the robot to the nearest object of that colour."""
+    x, y, _ = world.pose
+    return min(math.hypot(o.x - x, o.y - y) - o.radius for o in world.arena.objects
+               if _colour_name(o.colour) == colour)
+
+
+def _colour_name(rgb: tuple[int, int, int]) -> str:
+    r, g, b = rgb
+    return "red" if r > max(g, b) else "green" if g > max(r, b) else "blue"
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+async def test_braitenberg_5000_steps_in_e2_without_collision(seed: int) -> None:
+    world, track, _ = await drive("e2", "braitenberg", 5000, seed)
+    assert world.collisions == 0
+    path = path_length(track.poses)
+    assert path > 5000  # it explores (about 10 m), rather than sitting still
+    xy = np.array(track.poses)[:, :2]
+    assert np.ptp(xy[:, 0]) > 200 and np.ptp(xy[:, 1]) > 150  # of the 400 × 300 room
+
+
+# (seed, start pose): along the outer wall, round the inner box (outside corners), and along
+# the darker box whose walls reflect 60 %.
+WALL_STARTS = [(0, (500.0, 70.0, 0.0)), (1, (360.0, 190.0, math.pi)),
+               (2, (700.0, 440.0, math.pi))]
+
+
+@pytest.mark.parametrize(("seed", "pose"), WALL_STARTS)
+async def test_wall_following_keeps_the_wall_on_the_right(seed: int,
+                                                          pose: tuple[float, ...]) -> None:
+    world, track, _ = await drive("default", "wall-follow", 3000, seed, pose)
+    assert world.collisions == 0
+    gaps = np.array([right_clearance(p, world.arena, world.model.body_radius_mm)
+                     for p in track.poses])
+    in_band = float(((gaps >= 10) & (gaps <= 60)).mean())  # mm between body and wall
+    assert in_band >= 0.95, f"wall on the right 10..60 mm for only {in_band:.1%} of steps"
+    path = path_length(track.poses)
+    assert path > 4000  # about 40 mm/s for 150 s
+
+
+# From the far side of the default room (1000 × 800) to the red post at (250, 600).
+APPROACH_STARTS = [(0, (900.0, 120.0, 0.0)), (1, (900.0, 700.0, -math.pi / 2)),
+                   (2, (700.0, 100.0, math.pi))]
+
+
+@pytest.mark.parametrize(("seed", "pose"), APPROACH_STARTS)
+async def test_approach_reaches_the_red_object(seed: int, pose: tuple[float, ...]) -> None:
+    start = math.dist(pose[:2], (250.0, 600.0))
+    world, track, behaviour = await drive("default", "approach-red", 1500, seed, pose,
+                                          camera=True)
+    assert start > 500
+    assert behaviour.done and track.phases[-1] == "reached"
+    assert object_distance(world, "red") < 200  # 600 of 4800 pixels: close to it
+    assert world.collisions == 0
+
+
+# Near red (the first landmark of the EFSM room); the other two are green and blue.
+FIND_ANOTHER_STARTS = [(0, (620.0, 220.0, 0.0)), (1, (980.0, 220.0, math.pi))]
+
+
+@pytest.mark.parametrize(("seed", "pose"), FIND_ANOTHER_STARTS)
+async def test_find_another_leaves_red_for_another_colour(seed: int,
+                                                          pose: tuple[float, ...]) -> None:
+    world, track, behaviour = await drive("efsm", "find-another", 2500, seed, pose,
+                                          camera=True)
+    assert track.phases[0] == "turn-left" and behaviour.done
+    assert track.phases[-1] == "reached"
+    other = min(object_distance(world, "green"), object_distance(world, "blue"))
+    assert other < 200 and object_distance(world, "red") > 300
+    assert world.collisions == 0
+
+
+FIND_WALL_STARTS = [(0, (620.0, 220.0, 0.0)), (1, (800.0, 400.0, -math.pi / 2)),
+                    (2, (300.0, 500.0, math.pi))]
+
+
+@pytest.mark.parametrize(("seed", "pose"), FIND_WALL_STARTS)
+async def test_find_wall_turns_right_then_follows_a_wall(seed: int,
+                                                         pose: tuple[float, ...]) -> None:
+    world, track, behaviour = await drive("efsm", "find-wall", 2500, seed, pose)
+    phases = list(zip(track.poses, track.phases, strict=True))
+    turned = [p for p, phase in phases if phase == "turn-right"]
+    heading_change = (turned[-1][2] - pose[2] + math.pi) % (2 * math.pi) - math.pi
+    assert heading_change == pytest.approx(-math.pi / 2, abs=math.radians(12))
+    assert behaviour.done and "braitenberg" in track.phases
+    follow = [p for p, phase in phases if phase == "wall-follow"]
+    assert len(follow) > 1000
+    gaps = np.array([right_clearance(p, world.arena, world.model.body_radius_mm,
+                                     include_objects=False) for p in follow])
+    assert float(((gaps >= 10) & (gaps <= 60)).mean()) >= 0.95
+    assert world.collisions == 0
