@@ -15,7 +15,8 @@ import logging
 import ssl
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Annotated, Any, Literal
 from urllib.parse import unquote, urlsplit
 
@@ -27,7 +28,6 @@ from controller.behaviours import (
     Behaviour,
     ConstantSpeed,
     Idle,
-    UnknownBehaviour,
     make_behaviour,
 )
 from controller.loop import ControlLoop, LoopSummary, StepRecord
@@ -113,8 +113,10 @@ class Telemetry:
     """A `StepObserver` plus the background MQTT task. Use as `async with Telemetry(...)`."""
 
     def __init__(self, config: TelemetryConfig, loop: ControlLoop,
-                 on_goal: Callable[[str], None] | None = None) -> None:
+                 on_goal: Callable[[str], None] | None = None,
+                 model_files: Mapping[str, str | Path | None] | None = None) -> None:
         self.config, self.loop, self.on_goal = config, loop, on_goal
+        self.model_files = dict(model_files or {})  # for learned behaviours, e.g. {"rl": path}
         self.has_camera = loop.camera is not None
         self.queue: deque[tuple[str, str]] = deque()
         self.dropped = self.published = self.rejected = self.connects = 0
@@ -262,8 +264,8 @@ class Telemetry:
             if command.name in CAMERA_BEHAVIOURS and not self.has_camera:
                 raise CommandRejected(f"behaviour {command.name!r} needs a camera")
             try:
-                behaviour = make_behaviour(command.name, model)
-            except UnknownBehaviour as exc:
+                behaviour = make_behaviour(command.name, model, self.model_files)
+            except ValueError as exc:  # unknown name, no model file, a damaged model file
                 raise CommandRejected(str(exc)) from None
         elif isinstance(command, SetSpeed):
             try:

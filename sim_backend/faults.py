@@ -151,30 +151,29 @@ class FaultInjector:
         self.spec = spec
         self.rng = rng
         self.counts = FaultCounts()
-        edges = np.cumsum([spec.drop, spec.corrupt, spec.truncate, spec.delay])
-        self._edges = [float(e) for e in edges]
 
     def apply(self, reply: bytes) -> tuple[bytes, float]:
         """The bytes to send for one reply line and how long to hold them (s)."""
+        spec = self.spec  # may be replaced between replies
         self.counts.replies += 1
         out = b""
-        if self.spec.garbage and self.rng.random() < self.spec.garbage:
+        if spec.garbage and self.rng.random() < spec.garbage:
             self.counts.garbage += 1
             n = int(self.rng.integers(1, GARBAGE_MAX + 1))
             out = bytes(self.rng.choice(_NOT_TERMINATOR, n)) + b"\r\n"
         u = self.rng.random()
-        if u < self._edges[0]:
+        if u < (edge := spec.drop):
             self.counts.dropped += 1
             return out, 0.0
-        if u < self._edges[1]:
+        if u < (edge := edge + spec.corrupt):
             self.counts.corrupted += 1
             return out + self._corrupt(reply), 0.0
-        if u < self._edges[2]:
+        if u < (edge := edge + spec.truncate):
             self.counts.truncated += 1
             return out + self._truncate(reply), 0.0
-        if u < self._edges[3]:
+        if u < edge + spec.delay:
             self.counts.delayed += 1
-            return out + reply, self.spec.delay_s
+            return out + reply, spec.delay_s
         return out + reply, 0.0
 
     def _corrupt(self, reply: bytes) -> bytes:

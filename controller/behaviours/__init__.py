@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from functools import partial
+from pathlib import Path
 
 from controller.behaviours.base import (
     STOP,
@@ -23,6 +24,7 @@ from controller.behaviours.seeking import (
 from protocol.robot_model import RobotModel
 
 BehaviourFactory = Callable[[RobotModel], Behaviour]
+LearnedFactory = Callable[[RobotModel, Path], Behaviour]  # (robot model, trained model file)
 
 BEHAVIOURS: dict[str, BehaviourFactory] = {
     "braitenberg": Braitenberg,
@@ -36,26 +38,56 @@ BEHAVIOURS: dict[str, BehaviourFactory] = {
     "idle": Idle,
 }
 
+
+
+def _rl(model: RobotModel, path: Path) -> Behaviour:
+    # Imported on use: controller.rl builds on this package, so a top-level import is a cycle.
+    from controller.rl.behaviour import RLBehaviour
+
+    return RLBehaviour.from_file(model, path)
+
+
+# Behaviours that run a trained model: they need its file (`--model`, `models.<name>`).
+LEARNED_BEHAVIOURS: dict[str, LearnedFactory] = {"rl": _rl}
+
 CAMERA_BEHAVIOURS = frozenset(
-    {"approach", "approach-red", "approach-green", "approach-blue", "find-another"})
+    {"approach", "approach-red", "approach-green", "approach-blue", "find-another", "rl"})
 
 
 class UnknownBehaviour(ValueError):
     pass
 
 
-def make_behaviour(name: str, model: RobotModel) -> Behaviour:
+class MissingModelFile(ValueError):
+    """A learned behaviour was asked for without the file of its trained model."""
+
+
+def behaviour_names() -> list[str]:
+    return sorted({*BEHAVIOURS, *LEARNED_BEHAVIOURS})
+
+
+def make_behaviour(name: str, model: RobotModel,
+                   model_files: Mapping[str, str | Path | None] | None = None) -> Behaviour:
+    """The behaviour called `name`. A learned one loads `model_files[name]` (a
+    `controller.rl.ModelFileError`, a ValueError, if that file is damaged)."""
+    if name in LEARNED_BEHAVIOURS:
+        path = (model_files or {}).get(name)
+        if path is None:
+            raise MissingModelFile(f"behaviour {name!r} needs a trained model file "
+                                   f"(--model PATH, or models.{name} in the config)")
+        return LEARNED_BEHAVIOURS[name](model, Path(path))
     try:
         factory = BEHAVIOURS[name]
     except KeyError:
         raise UnknownBehaviour(f"unknown behaviour {name!r}; behaviours: "
-                               f"{', '.join(sorted(BEHAVIOURS))}") from None
+                               f"{', '.join(behaviour_names())}") from None
     return factory(model)
 
 
 __all__ = [
-    "BEHAVIOURS", "CAMERA_BEHAVIOURS", "OBSERVED_FRACTION", "REACHED_FRACTION", "STOP",
-    "Approach", "Behaviour", "BehaviourFactory", "Braitenberg", "ConstantSpeed", "FindAnother",
-    "FindWall", "Idle", "UnknownBehaviour", "WallFollow", "WheelCommand", "cruise_speed_mm_s",
+    "BEHAVIOURS", "CAMERA_BEHAVIOURS", "LEARNED_BEHAVIOURS", "OBSERVED_FRACTION",
+    "REACHED_FRACTION", "STOP", "Approach", "Behaviour", "BehaviourFactory", "Braitenberg",
+    "ConstantSpeed", "FindAnother", "FindWall", "Idle", "LearnedFactory", "MissingModelFile",
+    "UnknownBehaviour", "WallFollow", "WheelCommand", "behaviour_names", "cruise_speed_mm_s",
     "make_behaviour",
 ]

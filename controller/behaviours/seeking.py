@@ -8,6 +8,7 @@ behave alike.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from controller.behaviours.base import STOP, Behaviour, WheelCommand
 from controller.behaviours.ir import IRGeometry
@@ -141,12 +142,20 @@ class FindAnother(Behaviour):
 
 class FindWall(Behaviour):
     """Turn right about `turn_deg` (by odometry), then Braitenberg until a wall is on the right
-    within the wall follower's reach, then right-wall following. `done` once following."""
+    within the wall follower's reach, then right-wall following. `done` once following.
+
+    A small post on the right looks like a wall to the IR sensors, and following it goes round
+    and round. So while following, the heading from the encoders is watched: a full clockwise
+    circle within the path length of a lap round a post of `post_radius_mm` (default two body
+    radii) means it is a post, not a wall; the robot then turns left `breakaway_deg` (the post
+    behind it) and goes back to Braitenberg. A wall of the room is followed counter-clockwise,
+    and a box larger than a post needs a longer path for its lap, so neither triggers this."""
 
     name = "find-wall"
 
     def __init__(self, model: RobotModel, turn_deg: float = 90.0, turn_rad_s: float = 1.5,
-                 cruise_mm_s: float | None = None) -> None:
+                 cruise_mm_s: float | None = None, post_radius_mm: float | None = None,
+                 breakaway_deg: float = 100.0) -> None:
         super().__init__(model)
         self.turn_rad = math.radians(turn_deg)
         self.turn_rate = turn_rad_s
@@ -154,11 +163,16 @@ class FindWall(Behaviour):
         self.braitenberg = Braitenberg(model, cruise_mm_s)
         self.follow = WallFollow(model, cruise_mm_s)
         self.catch = 0.6 * model.ir.range_mm
+        post = post_radius_mm if post_radius_mm is not None else 2.0 * model.body_radius_mm
+        self.lap_mm = 2.0 * math.pi * (post + model.body_radius_mm + self.follow.gap)
+        self.breakaway_rad = math.radians(breakaway_deg)
+        self.breakaways = 0  # posts left so far
         self.reset()
 
     def reset(self) -> None:
         self._phase = "turn-right"
         self._start_theta: float | None = None
+        self._trail: deque[tuple[float, float]] = deque()  # (path mm, heading rad) following
         self.follow.reset()
 
     @property
@@ -176,9 +190,27 @@ class FindWall(Behaviour):
             if self._start_theta - obs.pose.theta < self.turn_rad:
                 return _spin(self.model, -self.turn_rate)
             self._phase = "braitenberg"
+        if self._phase == "break-away":
+            if obs.pose.theta - self._start_theta < self.breakaway_rad:
+                return _spin(self.model, self.turn_rate)
+            self._phase = "braitenberg"
         if self._phase == "braitenberg":
             gap = self.ir.right_clearance(obs.proximity)
             if gap is None or gap > self.catch:
                 return self.braitenberg.step(obs)
             self._phase = "wall-follow"
+            self._trail.clear()
+            self.follow.reset()
+        if self._circling(obs):
+            self.breakaways += 1
+            self._phase, self._start_theta = "break-away", obs.pose.theta
+            return _spin(self.model, self.turn_rate)
         return self.follow.step(obs)
+
+    def _circling(self, obs: Observation) -> bool:
+        """A full clockwise turn within the last `lap_mm` of path."""
+        trail = self._trail
+        trail.append((obs.distance_mm, obs.pose.theta))
+        while obs.distance_mm - trail[0][0] > self.lap_mm:
+            trail.popleft()
+        return max(theta for _, theta in trail) - obs.pose.theta >= 2.0 * math.pi

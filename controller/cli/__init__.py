@@ -13,6 +13,8 @@ from controller.cli import arena  # noqa: F401  (khepera arena show|frame|list)
 from controller.cli import config  # noqa: F401  (khepera config check)
 from controller.cli import efsm  # noqa: F401  (khepera efsm synth|train|evaluate)
 from controller.cli import run  # noqa: F401  (khepera run, replay)
+from controller.cli import plan  # noqa: F401  (khepera plan)
+from controller.cli import demo  # noqa: F401  (khepera demo)
 # --- end of subcommand modules -----------------------------------------------------------
 
 __all__ = ["app"]

@@ -15,8 +15,14 @@ from rich.console import Console
 from rich.live import Live
 from rich.text import Text
 
-from controller.behaviours import CAMERA_BEHAVIOURS, UnknownBehaviour, make_behaviour
+from controller.behaviours import CAMERA_BEHAVIOURS, make_behaviour
 from controller.cli.app import app
+from controller.config import (
+    MODEL_BEHAVIOURS,
+    ConfigError,
+    KheperaSettings,
+    load_settings_with_sources,
+)
 from controller.features import Odometry
 from controller.loop import ControlLoop, LoopSummary, StepObserver, StepRecord
 from controller.recording import RecordingError, RecordingWriter, load_recording, replay_robot
@@ -39,26 +45,33 @@ class Rig:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def build_rig(sim: str | None, port: str | None, camera_url: str | None, robot: str | None,
-              seed: int, baud: int, want_camera: bool) -> Rig:
-    if (sim is None) == (port is None):
-        raise typer.BadParameter("give exactly one of --sim ARENA or --port URL")
-    model = load_robot_model(robot) if robot else None
+def build_rig(sim: str | None, settings: KheperaSettings, robot_given: bool, seed: int,
+              want_camera: bool) -> Rig:
+    """`--sim ARENA` runs in process (and wins over a port from the config file or the
+    environment); otherwise the settings' port, with its camera, baud, timeout and retries."""
+    if sim is None and settings.port is None:
+        raise typer.BadParameter("give exactly one of --sim ARENA or --port URL "
+                                 "(or `port` in the --config file)")
     if sim is not None:
         # The composition root is the one place allowed to know about the simulator.
         from drivers.sim import SimCamera, SimRobot
         from sim_backend.arena import load_arena
         from sim_backend.world import World
 
+        # The arena names the robot it was built for; a robot set by the user beats it.
+        model = load_robot_model(settings.robot) if robot_given else None
         world = World(load_arena(sim), model=model, seed=seed)
         sim_robot = SimRobot(world, seed=seed)
         return Rig(sim_robot, SimCamera(world) if want_camera else None, f"sim:{sim}", world)
     from drivers.camera import OpenCVCamera
     from drivers.serial import SerialRobot
 
+    port = settings.port
     assert port is not None
-    serial_robot = SerialRobot(port, model=model or "khepera2", baud=baud)
-    return Rig(serial_robot, OpenCVCamera(camera_url) if camera_url else None, port)
+    serial_robot = SerialRobot(port, model=settings.robot, baud=settings.baud,
+                               timeout=settings.reply_timeout_s, retries=settings.retries)
+    camera = OpenCVCamera(settings.camera) if settings.camera is not None else None
+    return Rig(serial_robot, camera, port)
 
 
 class StatusLine:
@@ -108,9 +121,13 @@ async def _run(loop: ControlLoop, duration: float | None, steps: int | None,
 
 @app.command()
 def run(
-    behaviour: Annotated[str, typer.Option("--behaviour", "-b", help="Behaviour name: "
+    config: Annotated[Path | None, typer.Option("--config", help="TOML settings file (see "
+                      "deploy/khepera.toml); CLI options > KHEPERA_* env > file.")] = None,
+    behaviour: Annotated[str | None, typer.Option("--behaviour", "-b", help="Behaviour name: "
                          "braitenberg, wall-follow, approach[-red|-green|-blue], find-another, "
-                         "find-wall, idle.")] = "wall-follow",
+                         "find-wall, idle, rl (with --model) [default: wall-follow].")] = None,
+    model: Annotated[Path | None, typer.Option("--model", help="Trained model for "
+                     "--behaviour rl (`khepera rl train --out`); sets models.rl.")] = None,
     sim: Annotated[str | None, typer.Option("--sim", help="Run in process on this arena.")] = None,
     port: Annotated[str | None, typer.Option("--port", help="Serial device, pty or pyserial URL "
                     "(socket://host:port).")] = None,
@@ -119,50 +136,74 @@ def run(
     duration: Annotated[float | None, typer.Option("--duration", min=0.0, help="Seconds to run "
                         "(on the loop's clock); default: until Ctrl-C.")] = None,
     steps: Annotated[int | None, typer.Option("--steps", min=0, help="Steps to run.")] = None,
-    record: Annotated[Path | None, typer.Option("--record", help="Write a recording here.")] = None,
+    record: Annotated[Path | None, typer.Option("--record", help="Write a recording here "
+                      "(strftime codes allowed).")] = None,
     frames: Annotated[bool, typer.Option("--frames", help="Also record camera frames.")] = False,
     mqtt: Annotated[str | None, typer.Option("--mqtt", help="mqtt://[user:pass@]host:port or "
                     "mqtts://… for telemetry and commands.")] = None,
-    robot_id: Annotated[str, typer.Option("--robot-id", help="MQTT topic prefix "
-                        "khepera/<id>/.")] = "khepera",
-    ca_file: Annotated[str | None, typer.Option("--mqtt-ca", help="CA file for TLS.")] = None,
-    mqtt_insecure: Annotated[bool, typer.Option("--mqtt-insecure", help="Do not check the "
-                             "broker's host name (self-signed test brokers).")] = False,
-    rate: Annotated[float, typer.Option("--telemetry-hz", min=0.01, help="Telemetry rate.")] = 5.0,
+    robot_id: Annotated[str | None, typer.Option("--robot-id", help="MQTT topic prefix "
+                        "khepera/<id>/ [default: khepera].")] = None,
+    ca_file: Annotated[Path | None, typer.Option("--mqtt-ca", help="CA file for TLS.")] = None,
+    mqtt_insecure: Annotated[bool | None, typer.Option("--mqtt-insecure/--mqtt-verify-host",
+                             help="Do not check the broker's host name (self-signed test "
+                             "brokers) [default: verify].")] = None,
+    rate: Annotated[float | None, typer.Option("--telemetry-hz", help="Telemetry rate "
+                    "[default: 5].")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the simulated world.")] = 0,
     robot: Annotated[str | None, typer.Option("--robot", help="Robot preset or JSON file "
-                     "(default: the arena's, or khepera2).")] = None,
-    baud: Annotated[int, typer.Option("--baud", min=1, help="Serial baud rate.")] = 38400,
-    period: Annotated[float | None, typer.Option("--period", min=0.001, help="Control period "
+                     "(default: the arena's with --sim, else khepera2).")] = None,
+    baud: Annotated[int | None, typer.Option("--baud", help="Serial baud rate "
+                    "[default: 38400].")] = None,
+    period: Annotated[float | None, typer.Option("--period", help="Control period "
                       "in s (default: the robot model's).")] = None,
     status: Annotated[bool, typer.Option("--status/--no-status", help="Live status line.")] = True,
 ) -> None:
     """Run a behaviour until --duration/--steps or Ctrl-C; the motors stop on every exit."""
+    # Every option the settings cover is None unless given, so the file and the environment
+    # are not silently beaten by a default; the defaults live in KheperaSettings alone.
+    overrides: dict[str, object] = {
+        "behaviour": behaviour, "models.rl": model, "port": port, "camera": camera,
+        "record": record, "mqtt.url": mqtt, "robot_id": robot_id, "mqtt.ca_file": ca_file,
+        "mqtt.tls_insecure": mqtt_insecure, "mqtt.rate_hz": rate, "robot": robot, "baud": baud,
+        "control_period_s": period}
+    if sim is not None and port is not None:
+        err.print("[red]error:[/red] give exactly one of --sim ARENA or --port URL")
+        raise typer.Exit(2)
     try:
-        rig = build_rig(sim, port, camera, robot, seed, baud,
-                        want_camera=behaviour in CAMERA_BEHAVIOURS or frames or mqtt is not None)
-        chosen = make_behaviour(behaviour, rig.robot.model)
-    except (UnknownBehaviour, RobotModelError, ValueError) as exc:
+        settings, sources = load_settings_with_sources(config, overrides)
+    except ConfigError as exc:
         err.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2) from None
-    if behaviour in CAMERA_BEHAVIOURS and rig.camera is None:
-        err.print(f"[red]error:[/red] behaviour {behaviour!r} needs a camera (--camera URL)")
+    name = settings.behaviour
+    telemetry_url = settings.mqtt.url
+    try:
+        rig = build_rig(sim, settings, "robot" in sources, seed, want_camera=name in
+                        CAMERA_BEHAVIOURS or frames or telemetry_url is not None)
+        chosen = make_behaviour(name, rig.robot.model, model_files(settings))
+    except (typer.BadParameter, RobotModelError, ValueError) as exc:
+        err.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2) from None
+    if name in CAMERA_BEHAVIOURS and rig.camera is None:
+        err.print(f"[red]error:[/red] behaviour {name!r} needs a camera (--camera URL)")
         raise typer.Exit(2)
     observers: list[StepObserver] = []
-    period_s = period if period is not None else rig.robot.model.control_period_s
-    if record is not None:
-        observers.append(RecordingWriter(record, rig.robot.model, period_s, frames=frames, meta={
-            "behaviour": behaviour, "source": rig.source, "seed": seed, "argv": sys.argv[1:]}))
+    period_s = settings.control_period_s or rig.robot.model.control_period_s
+    record_path = settings.record_path()
+    if record_path is not None:
+        observers.append(RecordingWriter(record_path, rig.robot.model, period_s, frames=frames,
+                                         meta={"behaviour": name, "source": rig.source,
+                                               "seed": seed, "argv": sys.argv[1:],
+                                               "config": str(config) if config else None}))
     loop = ControlLoop(rig.robot, chosen, camera=rig.camera, period=period_s, observers=observers)
     telemetry = None
-    if mqtt is not None:
+    if telemetry_url is not None:
         try:
-            config = TelemetryConfig.from_url(mqtt, robot_id=robot_id, rate_hz=rate,
-                                              ca_file=ca_file, tls_insecure=mqtt_insecure)
+            telemetry_config = TelemetryConfig.from_url(telemetry_url,
+                                                        **settings.telemetry_options())
         except ValueError as exc:
             err.print(f"[red]error:[/red] {exc}")
             raise typer.Exit(2) from None
-        telemetry = Telemetry(config, loop)
+        telemetry = Telemetry(telemetry_config, loop, model_files=model_files(settings))
         observers.append(telemetry)
     live = Live(Text("starting…"), console=err, refresh_per_second=4, transient=True) \
         if status and err.is_terminal else None
@@ -181,10 +222,15 @@ def run(
     finally:
         if live is not None:
             live.stop()
-    for line in summary_lines(loop.summary, rig, telemetry, record):
+    for line in summary_lines(loop.summary, rig, telemetry, record_path):
         err.print(line)
     if code:
         raise typer.Exit(code)
+
+
+def model_files(settings: KheperaSettings) -> dict[str, str | Path | None]:
+    """Trained-model files by learned behaviour name (`MODEL_BEHAVIOURS` maps to `models.*`)."""
+    return {name: getattr(settings.models, entry) for name, entry in MODEL_BEHAVIOURS.items()}
 
 
 @app.command()

@@ -22,7 +22,7 @@ from controller.behaviours.base import WheelCommand
 from controller.efsm.detector import BranchingDetector, DetectorConfig, intensity
 from controller.efsm.follow import GuardedFollow
 from controller.features import COLOURS, Observation
-from controller.loop import ControlLoop
+from controller.loop import ControlLoop, StepObserver
 from drivers.base import Camera, Clock, Robot
 from protocol.robot_model import RobotModel
 
@@ -137,6 +137,7 @@ class BranchingAgent:
         self.config = config or AgentConfig()
         self.period, self.clock = period, clock
         self.state = AgentState()
+        self.observers: list[StepObserver] = []  # also told of every control step
 
     async def __aenter__(self) -> BranchingAgent:
         await self.robot.open()
@@ -172,7 +173,7 @@ class BranchingAgent:
                                      self.config.refractory_mm)
         loop = ControlLoop(self.robot, behaviour, camera=self.camera, period=self.period,
                            clock=self.clock, open_drivers=False)
-        loop.observers.append(_StopAt(behaviour, loop))
+        loop.observers += [*self.observers, _StopAt(behaviour, loop)]
         summary = await loop.run(duration=self.config.max_segment_s)
         if behaviour.event is None:
             raise BranchingTimeout(

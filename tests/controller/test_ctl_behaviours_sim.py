@@ -146,3 +146,29 @@ async def test_find_wall_turns_right_then_follows_a_wall(seed: int,
                                      include_objects=False) for p in follow])
     assert float(((gaps >= 10) & (gaps <= 60)).mean()) >= 0.95
     assert world.collisions == 0
+    assert behaviour.breakaways == 0  # type: ignore[attr-defined]  # a wall is not a post
+
+
+# Poses from which find-wall used to catch a post (radius 20) on its right and circle it for
+# the whole run: 90–130 mm from the red and green posts of the EFSM room, post to the right.
+POST_STARTS = [(0, (890.0, 220.0, 5.012)), (1, (800.0, 310.0, 0.3)),
+               (2, (1216.0, 664.0, 1.085))]
+
+
+def post_distance(world: World, pose: tuple[float, float, float]) -> float:
+    return min(math.hypot(o.x - pose[0], o.y - pose[1]) - o.radius for o in world.arena.objects)
+
+
+@pytest.mark.parametrize(("seed", "pose"), POST_STARTS)
+async def test_find_wall_leaves_a_post_it_circles_and_follows_a_wall(
+        seed: int, pose: tuple[float, ...]) -> None:
+    world, track, behaviour = await drive("efsm", "find-wall", 2500, seed, pose)
+    assert behaviour.breakaways == 1  # type: ignore[attr-defined]
+    assert "break-away" in track.phases and track.phases[-1] == "wall-follow"
+    tail = track.poses[-1000:]
+    # Circling, the centre stays about 80 mm (body 35 + gap 42) from the post's surface.
+    assert min(post_distance(world, p) for p in tail) > 100
+    gaps = np.array([right_clearance(p, world.arena, world.model.body_radius_mm,
+                                     include_objects=False) for p in tail])
+    assert float(((gaps >= 10) & (gaps <= 60)).mean()) >= 0.95  # a wall of the room instead
+    assert world.collisions == 0

@@ -8,10 +8,12 @@ in a row, so the default of 2 retries would end a 2,000-step run about six times
 from __future__ import annotations
 
 import re
+import time
 from collections.abc import Callable
 from typing import Any
 
 import pytest
+import serial
 
 from controller.behaviours import make_behaviour
 from controller.loop import ControlLoop, LoopSummary, StepRecord
@@ -79,3 +81,30 @@ async def test_wall_following_survives_5pc_corrupt_and_5pc_dropped_replies(
     for key in ("dropped", "corrupted"):
         assert 0.035 < counts[key] / replies < 0.065, counts
     assert counts["truncated"] == counts["delayed"] == counts["garbage"] == 0
+
+
+def test_delay_garbage_and_truncation_through_the_pty(emulator: Start) -> None:
+    emu = emulator("--lockstep", "--faults", "delay=1@0.25,garbage=1")
+    with serial.serial_for_url(emu.link, timeout=2.0) as port:
+        t0 = time.monotonic()
+        port.write(b"B\r")
+        garbage = port.read_until(b"\n")
+        reply = port.read_until(b"\n")
+        waited = time.monotonic() - t0
+    assert garbage.endswith(b"\r\n") and b"\r" not in garbage[:-2]
+    assert reply == b"b,5.02,5.01\r\n"
+    assert 0.25 <= waited < 1.0
+    emu.stop()
+    replies = []
+    for spec in ("drop=0", "truncate=1"):  # lock-step, seed 0: the same first reply
+        emu = emulator("--lockstep", "--faults", spec)
+        with serial.serial_for_url(emu.link, timeout=0.5) as port:
+            port.write(b"N\r")
+            replies.append(port.read(100))
+    full, cut = replies
+    assert full.startswith(b"n,") and full.endswith(b"\r\n")
+    assert 1 <= len(cut.removesuffix(b"\r\n")) < len(full) - 2
+    assert full.startswith(cut.removesuffix(b"\r\n"))
+    emu.stop()
+    counts = fault_counts(emu.output())
+    assert counts["replies"] == counts["truncated"] == 1

@@ -1,0 +1,30 @@
+"""`khepera demo --quick`: the whole job end to end on a small budget."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from controller.cli import app
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(400)
+def test_quick_demo_writes_the_report(tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    result = CliRunner().invoke(app, ["demo", "--quick", "--out", str(out), "--seed", "2"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out / "summary.json").read_text())
+    for name in ("dataset.json", "model.pt", "evaluation.json", "planning.json", "plan.json",
+                 "efsm_graph.png", "prediction_tree.png", "executed_path.png"):
+        assert (out / name).stat().st_size > 0, name
+    assert summary["preprocessing"]["before"] == 30
+    assert set(summary["horizons"]) == {"1", "2", "3", "4"}
+    assert 0.0 <= summary["horizons"]["1"]["mse"] <= 0.25
+    plan = json.loads((out / "plan.json").read_text())
+    assert {"program", "predicted", "executed", "goal_reached", "distance",
+            "optimal_distance"} <= set(plan)
+    assert summary["planning"]["lookup"]["cases"] > 0
