@@ -103,7 +103,8 @@ async def soak(link: str, record: Path, opts: argparse.Namespace) -> dict[str, o
         "reason": summary.reason, "error": error, "missed_deadlines": summary.missed_deadlines,
         "commands_asked": robot.asked, "commands_never_sent": robot.asked - robot.acked,
         "steps_recorded": len(recorded), "steps_missing_from_recording": missing,
-        "recording_end_line": recording.end is not None, "wheel_travel_m": wheel_mm / 1000,
+        "recording_end_line": recording.end is not None,
+        "wheel_travel_m": round(wheel_mm / 1000, 3),
         "motors_stopped": summary.stopped_cleanly, "driver": stats,
     }
 

@@ -77,6 +77,8 @@ class Channel:
                            asyncio.get_running_loop().create_task(self._pump_out())]
 
     def feed(self, data: bytes) -> None:
+        if self.emulator.faults is not None:
+            data = self.emulator.faults.receive(data)
         if not self._paced:
             self._execute(data)
             return

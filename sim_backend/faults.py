@@ -11,6 +11,8 @@ once, every rate a probability per reply line in 0..1:
     delay=R@S       the reply, and everything after it on that connection, is held S seconds
                     (a serial line keeps order)
     garbage=R       a line of 1..20 random bytes (anything but CR/LF) is sent before the reply
+    corrupt_in=R    the other direction: one bit flipped in a chunk of input as read from the
+                    link (usually one write of the host), so the robot sees a damaged command
     close=T         after T seconds of wall time the pty is closed and its link removed, as when
                     a USB-serial adapter is unplugged (TCP clients are not affected)
 
@@ -33,7 +35,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 GARBAGE_MAX = 20
 _NOT_TERMINATOR = np.array([b for b in range(256) if b not in (0x0A, 0x0D)], dtype=np.uint8)
-_KEYS = ("drop", "corrupt", "truncate", "delay", "garbage", "close")
+_KEYS = ("drop", "corrupt", "truncate", "delay", "garbage", "corrupt_in", "close")
 
 
 class FaultSpecError(ValueError):
@@ -50,6 +52,7 @@ class FaultSpec(BaseModel):
     delay: float = Field(0.0, ge=0.0, le=1.0)
     delay_s: float = Field(0.0, ge=0.0, le=60.0)
     garbage: float = Field(0.0, ge=0.0, le=1.0)
+    corrupt_in: float = Field(0.0, ge=0.0, le=1.0)
     close_after_s: float | None = Field(None, gt=0.0)
 
     @model_validator(mode="after")
@@ -64,7 +67,8 @@ class FaultSpec(BaseModel):
 
     @property
     def active(self) -> bool:
-        return any((self.drop, self.corrupt, self.truncate, self.delay, self.garbage)) or (
+        return any((self.drop, self.corrupt, self.truncate, self.delay, self.garbage,
+                    self.corrupt_in)) or (
             self.close_after_s is not None)
 
     def describe(self) -> str:
@@ -72,8 +76,9 @@ class FaultSpec(BaseModel):
                  if getattr(self, k)]
         if self.delay:
             items.append(f"delay={self.delay:g}@{self.delay_s:g}")
-        if self.garbage:
-            items.append(f"garbage={self.garbage:g}")
+        for key in ("garbage", "corrupt_in"):
+            if getattr(self, key):
+                items.append(f"{key}={getattr(self, key):g}")
         if self.close_after_s is not None:
             items.append(f"close={self.close_after_s:g}")
         return ",".join(items) or "none"
@@ -134,6 +139,7 @@ class FaultCounts:
     truncated: int = 0
     delayed: int = 0
     garbage: int = 0
+    corrupted_in: int = 0
     closed: int = 0
 
     def describe(self) -> str:
@@ -175,6 +181,15 @@ class FaultInjector:
             self.counts.delayed += 1
             return out + reply, spec.delay_s
         return out + reply, 0.0
+
+    def receive(self, data: bytes) -> bytes:
+        """Input from the link as the robot gets it: with `corrupt_in`, one bit flipped."""
+        if not data or not self.spec.corrupt_in or self.rng.random() >= self.spec.corrupt_in:
+            return data
+        self.counts.corrupted_in += 1
+        damaged = bytearray(data)
+        damaged[int(self.rng.integers(len(data)))] ^= 1 << int(self.rng.integers(0, 8))
+        return bytes(damaged)
 
     def _corrupt(self, reply: bytes) -> bytes:
         body = bytearray(reply.rstrip(b"\r\n"))

@@ -13,6 +13,7 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 from rich.live import Live
+from rich.markup import escape
 from rich.text import Text
 
 from controller.behaviours import CAMERA_BEHAVIOURS, make_behaviour
@@ -32,6 +33,12 @@ from drivers.replay import ReplayCamera
 from protocol.robot_model import RobotModelError, load_robot_model
 
 err = Console(stderr=True, highlight=False)
+
+
+def fail(message: object, code: int = 2) -> typer.Exit:
+    """Print an error (unwrapped, so a path and its line stay on one line) and the exit."""
+    err.print(f"[red]error:[/red] {escape(str(message))}", soft_wrap=True)
+    return typer.Exit(code)
 
 
 @dataclass
@@ -167,13 +174,11 @@ def run(
         "mqtt.tls_insecure": mqtt_insecure, "mqtt.rate_hz": rate, "robot": robot, "baud": baud,
         "control_period_s": period}
     if sim is not None and port is not None:
-        err.print("[red]error:[/red] give exactly one of --sim ARENA or --port URL")
-        raise typer.Exit(2)
+        raise fail("give exactly one of --sim ARENA or --port URL")
     try:
         settings, sources = load_settings_with_sources(config, overrides)
     except ConfigError as exc:
-        err.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2) from None
+        raise fail(exc) from None
     name = settings.behaviour
     telemetry_url = settings.mqtt.url
     try:
@@ -181,19 +186,21 @@ def run(
                         CAMERA_BEHAVIOURS or frames or telemetry_url is not None)
         chosen = make_behaviour(name, rig.robot.model, model_files(settings))
     except (typer.BadParameter, RobotModelError, ValueError) as exc:
-        err.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2) from None
+        raise fail(exc) from None
     if name in CAMERA_BEHAVIOURS and rig.camera is None:
-        err.print(f"[red]error:[/red] behaviour {name!r} needs a camera (--camera URL)")
-        raise typer.Exit(2)
+        raise fail(f"behaviour {name!r} needs a camera (--camera URL)")
     observers: list[StepObserver] = []
     period_s = settings.control_period_s or rig.robot.model.control_period_s
     record_path = settings.record_path()
     if record_path is not None:
-        observers.append(RecordingWriter(record_path, rig.robot.model, period_s, frames=frames,
-                                         meta={"behaviour": name, "source": rig.source,
-                                               "seed": seed, "argv": sys.argv[1:],
-                                               "config": str(config) if config else None}))
+        meta = {"behaviour": name, "source": rig.source, "seed": seed, "argv": sys.argv[1:],
+                "config": str(config) if config else None}
+        try:
+            record_path.parent.mkdir(parents=True, exist_ok=True)
+            observers.append(RecordingWriter(record_path, rig.robot.model, period_s,
+                                             frames=frames, meta=meta))
+        except (OSError, RecordingError) as exc:
+            raise fail(f"cannot record to {record_path}: {exc}") from None
     loop = ControlLoop(rig.robot, chosen, camera=rig.camera, period=period_s, observers=observers)
     telemetry = None
     if telemetry_url is not None:
@@ -201,8 +208,7 @@ def run(
             telemetry_config = TelemetryConfig.from_url(telemetry_url,
                                                         **settings.telemetry_options())
         except ValueError as exc:
-            err.print(f"[red]error:[/red] {exc}")
-            raise typer.Exit(2) from None
+            raise fail(exc) from None
         telemetry = Telemetry(telemetry_config, loop, model_files=model_files(settings))
         observers.append(telemetry)
     live = Live(Text("starting…"), console=err, refresh_per_second=4, transient=True) \
@@ -217,7 +223,7 @@ def run(
     except KeyboardInterrupt:
         code = 130
     except (RobotError, CameraError) as exc:
-        err.print(f"[red]error:[/red] {rig.source}: {exc}")
+        err.print(f"[red]error:[/red] {escape(f'{rig.source}: {exc}')}", soft_wrap=True)
         code = 1
     finally:
         if live is not None:
@@ -244,8 +250,7 @@ def replay(
     try:
         recording = load_recording(file)
     except RecordingError as exc:
-        err.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2) from None
+        raise fail(exc) from None
     if recording.truncated:
         err.print(f"note: the last line of {file} was cut short; "
                   f"{len(recording.steps)} complete steps kept")

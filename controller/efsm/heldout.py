@@ -21,7 +21,7 @@ from controller.efsm.forecaster import Forecaster, IntArray, all_programs
 from controller.efsm.graph import EfsmGraph
 from controller.efsm.report import evaluation_report
 from controller.efsm.symbols import SymbolScheme
-from controller.efsm.truth import Saved, SimGroundTruth
+from controller.efsm.truth import Saved, SimGroundTruth, StateNamer
 
 #: (seed, camera noise σ or None for the preset's) → a ground-truth rig, drivers not yet open.
 TruthFactory = Callable[[int, float | None], SimGroundTruth]
@@ -82,8 +82,11 @@ class Evaluation:
 
 
 async def _opened(factory: TruthFactory, seed: int, noise: float | None,
-                  body: Callable[[SimGroundTruth], Awaitable[Any]]) -> Any:
+                  body: Callable[[SimGroundTruth], Awaitable[Any]],
+                  namer: StateNamer | None = None) -> Any:
     truth = factory(seed, noise)
+    if namer is not None:
+        truth.namer = namer  # names must mean the same places as in the graph scored against
     async with truth.agent:
         return await body(truth)
 
@@ -111,7 +114,7 @@ async def sim_evaluation(model: Forecaster, train_data: EfsmDataset, factory: Tr
             ok = known_starts(graph, h.data, horizon, warmup)
             return {"starts": len(ok), "horizons": horizon_metrics(
                 model, h.data, graph_truth(graph, h.data), horizon, ok, scheme) if ok else {}}
-        return dict(await _opened(factory, rseed, noise, body))
+        return dict(await _opened(factory, rseed, noise, body, truth.namer))
 
     report["robustness"] = {
         "camera_noise": {"sigma": noise_sigma, **await robust(noise_sigma, 0.0, seed + 1000)},

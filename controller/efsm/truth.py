@@ -5,7 +5,13 @@ program is executed through the real behaviours, the true (s, d) of each followi
 recorded, and everything is restored. Exploring every decision from every state met this way
 (breadth first) gives the arena's true EFSM graph. A state is named by what the robot saw and
 where it stood: "O1sw" is object 1 *observed* with the robot to its south-west, "R3n" object 3
-*reached* from the north (compass sectors of the bearing from the object to the robot).
+*reached* from the north (the compass sector of the bearing from the object to the robot).
+
+States are *clusters* of BP positions, not the sectors themselves: fixed sectors split one
+place in two when the robot stops near a sector boundary (efsm arena, seed 101: one approach
+to red landed at 352° and 356°, "R1n" and "R1nw"), which made one state two with half the
+data each. The sector only names a cluster; a later BP of the same object and kind joins the
+nearest cluster within `StateNamer.radius_mm`.
 
 This is simulation-only tooling by nature; it gets the simulator through a small interface
 (`Snapshotable` and a pose callable) from the composition root.
@@ -61,12 +67,44 @@ def state_name(event: BPEvent, pose: Pose3, landmarks: Sequence[Landmark]) -> st
     return f"{'O' if event.kind == 'observed' else 'R'}{mark.id}{sector}"
 
 
+class StateNamer:
+    """True state names by clustering BP positions (leader clustering, per object and kind).
+
+    One namer is shared by every rig scored against the same graph, so that a name means the
+    same place in all of them. radius_mm: a BP within this distance of a cluster's first BP
+    belongs to it (efsm arena: repeated BPs of one place scatter by < 40 mm, distinct places
+    of one object lie > 150 mm apart).
+    """
+
+    def __init__(self, landmarks: Sequence[Landmark], radius_mm: float = 90.0) -> None:
+        if radius_mm <= 0:
+            raise ValueError(f"radius_mm must be positive, got {radius_mm}")
+        self.landmarks, self.radius = list(landmarks), radius_mm
+        self.clusters: list[tuple[str, str, float, float]] = []  # (kind+colour, name, x, y)
+
+    def __call__(self, event: BPEvent, pose: Pose3) -> str:
+        key = f"{event.kind}:{event.colour}"
+        near = [(math.hypot(pose[0] - x, pose[1] - y), name)
+                for k, name, x, y in self.clusters if k == key]
+        close = [c for c in near if c[0] <= self.radius]
+        if close:
+            return min(close)[1]
+        base = state_name(event, pose, self.landmarks)
+        taken = {name for _, name, _, _ in self.clusters}
+        name, i = base, 2
+        while name in taken:
+            name, i = f"{base}{i}", i + 1
+        self.clusters.append((key, name, pose[0], pose[1]))
+        return name
+
+
 class SimGroundTruth:
     """Rollouts and the true graph for an agent on a simulated robot (drivers open)."""
 
     def __init__(self, agent: BranchingAgent, sim: Snapshotable, pose: Callable[[], Pose3],
-                 landmarks: Sequence[Landmark]) -> None:
+                 landmarks: Sequence[Landmark], namer: StateNamer | None = None) -> None:
         self.agent, self.sim, self.pose, self.landmarks = agent, sim, pose, list(landmarks)
+        self.namer = namer or StateNamer(landmarks)
         self.outputs: dict[str, tuple[float, ...]] = {}
         self.positions: dict[str, Pose3] = {}
         self.transitions: dict[tuple[str, int], Transition] = {}
@@ -76,7 +114,7 @@ class SimGroundTruth:
 
     def label(self, event: BPEvent) -> tuple[str, Pose3]:
         pose = self.pose()
-        return state_name(event, pose, self.landmarks), pose
+        return self.namer(event, pose), pose
 
     def save(self) -> Saved:
         return Saved(self.sim.snapshot(), self.agent.save())

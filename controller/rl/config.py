@@ -1,20 +1,30 @@
 """Every parameter of the learned behaviour, in one validated model that the model file carries.
 
-The chapter's values are the defaults. Where the chapter is silent these are our choices:
+The chapter's values are the defaults. Where the chapter is silent these are our choices
+(`bench/RESULTS.md`, "Choices", shows what each one does to the E1/E2 numbers):
 - η = 0.3 (learning step of the weight update);
 - module C sees the 8 normalised proximity values × `ps_input_scale` (2: with σ = 0.5 a
   Gaussian then spans a quarter of the sensor range, 10 units of distance; at 1 the whole
   reachable input space holds ~20 Gaussians and the robot mostly spins), module A the 8 colour
-  sectors cs × `cs_input_scale`; either may be given "both";
+  sectors cs × `cs_input_scale` (1: at 0.4 all of A's input space fits in ~6 Gaussians, too few
+  to tell "red ahead, far" from "red ahead, touching"); either may be given "both";
 - greedy never reverses a turn on the next step (`commit_turns`), against left-right dithering;
-- a collision is "any normalised proximity reading ≥ `collision_threshold`" after the action.
-  That works on hardware as well as in simulation: with the `chapter-rl` response
-  ps(d) = (50 − d)/40 and the sensors at the body centre, 0.97 means an obstacle within 11.2
-  units of the centre (the body radius is 10) along one of the front sensors, which are at most
-  22.5° from any frontal contact point (so contact reads ≥ 0.98);
-- module C learns the collision and turn costs, module A the red reward and the turn cost
-  (and `a_collision_cost` per collision, 0 by default: the chapter's split of the costs);
-- act_A = `act_a_gain` · Σcs · weariness factor where Σcs ≥ 0.1;
+- a collision, for learning, is a forward step that ends with a normalised proximity ≥
+  `collision_threshold` on one of `collision_sensors` (the ones facing forward or sideways;
+  `controller.rl.costs.bumped`). 0.8 is a margin: with the `chapter-rl` response
+  ps(d) = (50 − d)/40 it means an obstacle within 18 units of the centre, 8 units from the body,
+  so module C learns to stop one step short of touching. Turning in place is never a collision;
+- module C learns the collision and turn costs; module A the red reward, the turn cost and
+  `a_collision_cost` per collision, charged only where A is active (Σcs ≥ `act_a_min_sum` after
+  the step): A alone pulls the robot towards red, so A must learn that driving into the red
+  object costs, while bumps into walls it cannot see (cs ≈ 0) would only blur its Q;
+- act_A = `act_a_gain` · Σcs · weariness factor where Σcs ≥ 0.1 ("proportional to Σcs").
+  Q_A's spread between actions grows with cs as well (≈ 3 next to a red object against Q_C's
+  ≈ 0.9 between forward and a turn next to an obstacle), so the gain 0.05 keeps
+  act_A · ΔQ_A below act_C · ΔQ_C within the collision margin (act_A ≤ 0.3 at Σcs = 6) while it
+  still exceeds act_C = 0.01 in open space, where A steers towards red;
+- evaluation counts a contact the robot can sense (`contact_threshold`, 0.97: an obstacle within
+  11.2 units of the centre, the body radius being 10) and, in simulation, the world's contacts;
 - cs comes from the camera: 8 column sectors of the red mask, `cs_per_pixel` · red pixels,
   the scale fitted so that it matches the chapter's cs = 25/3 · Σ 1/d over 3 rays (see
   `controller.rl.sensing`).
@@ -52,21 +62,26 @@ class RLConfig(BaseModel):
     collision_cost: float = 1.0
     turn_cost: float = 0.1
     a_turn_cost: bool = True
-    a_collision_cost: float = Field(0.0, ge=0, description="collision cost seen by module A")
+    a_collision_cost: float = Field(1.0, ge=0, description="collision cost seen by module A "
+                                    "where it is active")
     # module activations (chapter; the thresholds are ours)
     proximity_active: float = Field(0.05, ge=0, le=1, description="normalised reading")
     act_c_idle: float = Field(0.01, gt=0)
     act_a_min_sum: float = Field(0.1, ge=0)
-    act_a_gain: float = Field(1.0, gt=0)
+    act_a_gain: float = Field(0.05, gt=0, description="act_A per unit of Σcs")
     # greedy choice (ours): never reverse a turn on the very next step; a reactive greedy policy
     # otherwise dithers left-right-left where two neighbouring states prefer opposite turns
     commit_turns: bool = True
     # inputs and sensing (ours)
     c_inputs: Inputs = "proximity"
     a_inputs: Inputs = "colour"
-    cs_input_scale: float = Field(0.4, gt=0, description="cs → network input (1/cs at contact)")
+    cs_input_scale: float = Field(1.0, gt=0, description="cs → network input")
     ps_input_scale: float = Field(2.0, gt=0, description="normalised proximity → network input")
-    collision_threshold: float = Field(0.97, gt=0, le=1)
+    collision_threshold: float = Field(0.8, gt=0, le=1, description="learning's collision margin")
+    collision_sensors: tuple[int, ...] = Field((0, 1, 2, 3, 4, 5), min_length=1,
+                                               description="proximity indices a forward step "
+                                               "can run into (PROTOCOL.md order)")
+    contact_threshold: float = Field(0.97, gt=0, le=1, description="evaluation's contact test")
     red_min: int = Field(100, ge=0, le=255, description="minimum R of a red pixel")
     red_ratio: float = Field(1.6, ge=1, description="R must exceed ratio · G and ratio · B")
     cs_per_pixel: float = Field(0.176, gt=0, description="cs per weighted red pixel")
@@ -76,6 +91,9 @@ class RLConfig(BaseModel):
     def _order(self) -> RLConfig:
         if self.p2 <= self.p1:
             raise ValueError(f"weariness needs p2 > p1, got p1={self.p1}, p2={self.p2}")
+        bad = [i for i in self.collision_sensors if not 0 <= i < 8]
+        if bad:
+            raise ValueError(f"collision_sensors must be proximity indices 0..7, got {bad}")
         return self
 
     def abaf(self) -> ABAFParams:

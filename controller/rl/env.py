@@ -2,7 +2,8 @@
 
 Observation: the 8 normalised proximity values then the 8 colour sectors cs (from the camera,
 as the learned policy sees them), float32. Actions: Discrete(3) = left, forward, right (the
-chapter's wheel commands). Reward: minus the chapter's cost, −(collision 1 + turn 0.1 + red
+chapter's wheel commands). Reward: minus the chapter's cost, −(collision 1 (a forward step into
+the margin, `controller.rl.costs.bumped`) + turn 0.1 + red
 term), one term each. Episodes are truncated after `max_steps`; there is no terminal state.
 
 The environment drives any `Robot` + `Camera` through its own event loop; `make_session(seed)`
@@ -21,7 +22,7 @@ import numpy.typing as npt
 
 from controller.rl.actions import N_ACTIONS, wheel_commands
 from controller.rl.config import RLConfig
-from controller.rl.costs import collided, is_turn, red_cost
+from controller.rl.costs import bumped, is_turn, red_cost, touching
 from controller.rl.runner import Stepper
 from controller.rl.sensing import Observation
 from drivers.base import Camera, Robot
@@ -55,7 +56,8 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
 
     def cost(self, action: int, obs_next: Observation) -> float:
         cfg = self.config
-        hit = cfg.collision_cost if collided(obs_next, cfg.collision_threshold) else 0.0
+        bump = bumped(action, obs_next, cfg.collision_sensors, cfg.collision_threshold)
+        hit = cfg.collision_cost if bump else 0.0
         return hit + (cfg.turn_cost if is_turn(action) else 0.0) + red_cost(obs_next.cs)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None,
@@ -82,7 +84,7 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
             raise ValueError(f"action must be 0, 1 or 2, got {action!r}")
         sensed = self._runner.run(self._stepper.step(*self._commands[a]))
         self._t += 1
-        info = {"collided": collided(sensed.obs, self.config.collision_threshold)}
+        info = {"collided": touching(sensed.obs, self.config.contact_threshold)}
         return (self.vector(sensed.obs), -self.cost(a, sensed.obs), False,
                 self._t >= self.max_steps, info)
 

@@ -17,7 +17,7 @@ import numpy as np
 from controller.behaviours.base import Behaviour
 from controller.rl.actions import N_ACTIONS, wheel_commands
 from controller.rl.config import RLConfig
-from controller.rl.costs import collided
+from controller.rl.costs import touching
 from controller.rl.policy import Decision, ModularPolicy
 from controller.rl.runner import Sensed, Stepper
 from controller.rl.stats import mean_ci95
@@ -119,7 +119,7 @@ async def run_controller(robot: Robot, camera: Camera, controller: Controller, s
             sensed = await stepper.step(left, right)
             trace.decisions.append(decision)
             trace.sum_cs.append(sensed.obs.sum_cs)
-            trace.collided.append(collided(sensed.obs, config.collision_threshold))
+            trace.collided.append(touching(sensed.obs, config.contact_threshold))
             trace.forward_mm.append(sensed.forward_mm)
             if probe is not None:
                 trace.truth.append(probe())

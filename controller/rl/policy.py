@@ -12,7 +12,7 @@ import numpy as np
 
 from controller.rl.actions import N_ACTIONS
 from controller.rl.config import Inputs, RLConfig
-from controller.rl.costs import collided, is_turn, red_cost
+from controller.rl.costs import bumped, is_turn, red_cost
 from controller.rl.rbf import RBFNetwork, Update
 from controller.rl.sensing import N_PROXIMITY, N_SECTORS, FloatArray, Observation
 from controller.rl.weariness import Weariness
@@ -52,15 +52,21 @@ class ModularPolicy:
         self._last_action: int | None = None
 
     # --- costs --------------------------------------------------------------------------
+    def bumped(self, action: int, obs_next: Observation) -> bool:
+        cfg = self.config
+        return bumped(action, obs_next, cfg.collision_sensors, cfg.collision_threshold)
+
     def cost_c(self, action: int, obs_next: Observation) -> float:
         cfg = self.config
-        hit = cfg.collision_cost if collided(obs_next, cfg.collision_threshold) else 0.0
+        hit = cfg.collision_cost if self.bumped(action, obs_next) else 0.0
         return hit + (cfg.turn_cost if is_turn(action) else 0.0)
 
     def cost_a(self, action: int, obs_next: Observation) -> float:
+        """Red reward and turn cost; a collision only where A is active (see `RLConfig`)."""
         cfg = self.config
         turn = cfg.turn_cost if cfg.a_turn_cost and is_turn(action) else 0.0
-        hit = cfg.a_collision_cost if collided(obs_next, cfg.collision_threshold) else 0.0
+        active = obs_next.sum_cs >= cfg.act_a_min_sum
+        hit = cfg.a_collision_cost if active and self.bumped(action, obs_next) else 0.0
         return red_cost(obs_next.cs) + turn + hit
 
     # --- learning (exploration) ---------------------------------------------------------

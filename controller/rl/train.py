@@ -10,7 +10,6 @@ import numpy as np
 
 from controller.rl.actions import N_ACTIONS, wheel_commands
 from controller.rl.config import RLConfig
-from controller.rl.costs import collided
 from controller.rl.policy import ModularPolicy
 from controller.rl.runner import Stepper
 from drivers.base import Camera, Robot
@@ -21,7 +20,7 @@ class TrainResult:
     policy: ModularPolicy
     gaussians_c: list[int] = field(default_factory=list)  # network sizes after each step
     gaussians_a: list[int] = field(default_factory=list)
-    collision_steps: int = 0  # steps that ended in a (detected) collision
+    collision_steps: int = 0  # steps charged as a collision (`ModularPolicy.bumped`)
     seconds: float = 0.0
 
 
@@ -46,7 +45,7 @@ async def train(robot: Robot, camera: Camera, steps: int, rng: np.random.Generat
             action = int(rng.integers(N_ACTIONS))
             nxt = await stepper.step(*commands[action])
             policy.learn(sensed.obs, action, nxt.obs)
-            result.collision_steps += collided(nxt.obs, cfg.collision_threshold)
+            result.collision_steps += policy.bumped(action, nxt.obs)
             result.gaussians_c.append(policy.net_c.size)
             result.gaussians_a.append(policy.net_a.size)
             sensed = nxt

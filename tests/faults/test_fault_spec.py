@@ -112,3 +112,18 @@ async def test_a_delayed_reply_holds_later_ones_behind_it() -> None:
     assert [data for _, data in arrived] == [b"a\r\n", b"b\r\n"]  # ...but waits, in order
     assert all(0.14 < t - t0 < 0.25 for t, _ in arrived)
     assert injector.counts.delayed == 1
+
+
+def test_corrupt_in_flips_one_bit_of_a_chunk_of_input() -> None:
+    spec = parse_faults("corrupt_in=0.1")
+    assert parse_faults(spec.describe()) == spec
+    injector = FaultInjector(spec, fault_rng(1))
+    sent = b"N\rH\rD,5,-5\r"
+    got = [injector.receive(sent) for _ in range(5000)]
+    damaged = [g for g in got if g != sent]
+    assert len(damaged) == injector.counts.corrupted_in
+    assert 400 < len(damaged) < 600  # 10 % of 5,000; the binomial sd is 21
+    for data in damaged:
+        diff = [a ^ b for a, b in zip(data, sent, strict=True) if a != b]
+        assert len(diff) == 1 and bin(diff[0]).count("1") == 1
+    assert injector.counts.replies == 0  # input faults leave the reply counters alone

@@ -108,3 +108,21 @@ def test_delay_garbage_and_truncation_through_the_pty(emulator: Start) -> None:
     emu.stop()
     counts = fault_counts(emu.output())
     assert counts["replies"] == counts["truncated"] == 1
+
+
+async def test_wall_following_survives_corrupted_command_lines(emulator: Start) -> None:
+    """A noisy cable damages commands too; the robot answers a damaged line with an error.
+
+    With 2 % of the host's writes damaged a run of 500 steps meets about 20 such refusals. A
+    refusal of an idempotent command may be the line noise's doing, so it must be retried like
+    a corrupted reply, and only a refusal on every attempt is the robot saying no."""
+    emu = emulator("--lockstep", "--seed", "5", "--faults", "corrupt_in=0.02")
+    robot = SerialRobot(emu.link, timeout=0.05, retries=5)
+    loop = ControlLoop(robot, make_behaviour("wall-follow", robot.model), period=0.001,
+                       open_drivers=False)
+    async with robot:
+        summary = await loop.run(steps=500)
+    assert summary.reason == "steps" and summary.steps == 500
+    assert robot.stats.refused > 0  # the faults really reached the robot
+    assert emu.stop() == 0
+    assert fault_counts(emu.output())["corrupted_in"] > 0

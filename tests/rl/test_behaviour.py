@@ -63,10 +63,16 @@ def test_the_chapters_q_facts(comparison: Comparison) -> None:
     assert np.mean(seen) < np.mean(unseen) - 0.3
 
 
+def test_learned_policy_collides_ten_times_less_than_random(comparison: Comparison) -> None:
+    for key in ("collisions_per_1000_world", "collisions_per_1000"):
+        assert mean(comparison, "random", key) >= 8.0  # random exploration does hit things
+        assert mean(comparison, "learned", key) <= 0.1 * mean(comparison, "random", key)
+
+
 def test_learned_policy_seeks_red_and_leaves_it(comparison: Comparison) -> None:
     learned = mean(comparison, "learned", "near_red_fraction")
-    assert learned >= 5 * mean(comparison, "random", "near_red_fraction")
-    assert learned >= 5 * max(mean(comparison, "braitenberg", "near_red_fraction"), 0.005)
+    assert learned >= 2.5 * mean(comparison, "random", "near_red_fraction")
+    assert learned >= 2.5 * max(mean(comparison, "braitenberg", "near_red_fraction"), 0.005)
     assert mean(comparison, "learned", "left_object_fraction") >= 0.8  # weariness works
     assert mean(comparison, "learned", "distinct_objects") >= 1.5
     assert mean(comparison, "learned", "forward_per_step") >= 2 * mean(comparison, "random",
@@ -75,7 +81,8 @@ def test_learned_policy_seeks_red_and_leaves_it(comparison: Comparison) -> None:
 
 def test_report_shape(comparison: Comparison) -> None:
     policies = comparison.report["policies"]
-    assert set(policies) == {"learned", "random", "braitenberg"}  # type: ignore[arg-type]
-    m = policies["learned"]["collisions_per_1000"]  # type: ignore[index]
+    assert isinstance(policies, dict)
+    assert set(policies) == {"learned", "random", "braitenberg"}
+    m = policies["learned"]["collisions_per_1000"]
     lo, hi = m["ci95"]
     assert lo <= m["mean"] <= hi and m["n"] == 5

@@ -24,21 +24,39 @@ def test_module_costs() -> None:
     policy = ModularPolicy(RLConfig())
     free = Observation(np.zeros(8), np.zeros(8))
     hit = Observation(np.array([0, 0, 0.99, 0, 0, 0, 0, 0]), np.zeros(8))
+    margin = Observation(np.array([0, 0, 0, 0, 0, 0.8, 0, 0]), np.zeros(8))  # side, at 0.8
+    short = Observation(np.array([0, 0, 0.79, 0, 0, 0, 0, 0]), np.zeros(8))
+    behind = Observation(np.array([0, 0, 0, 0, 0, 0, 0.99, 0.99]), np.zeros(8))
     red = Observation(np.zeros(8), np.array([0, 0, 0, 2.0, 0, 0, 0, 0]))
+    red_hit = Observation(np.array([0, 0, 0.9, 0.9, 0, 0, 0, 0]), red.cs)
     assert policy.cost_c(Action.FORWARD, free) == 0.0
     assert policy.cost_c(Action.LEFT, free) == pytest.approx(0.1)
+    # a collision is a forward step ending within the 0.8 margin of a front or side sensor
     assert policy.cost_c(Action.FORWARD, hit) == 1.0
-    assert policy.cost_c(Action.RIGHT, hit) == pytest.approx(1.1)
+    assert policy.cost_c(Action.FORWARD, margin) == 1.0
+    assert policy.cost_c(Action.FORWARD, short) == 0.0
+    assert policy.cost_c(Action.FORWARD, behind) == 0.0  # the rear sensors: moving away
+    assert policy.cost_c(Action.RIGHT, hit) == pytest.approx(0.1)  # turning in place hits nothing
     assert policy.cost_a(Action.FORWARD, red) == pytest.approx(-1.75)
     assert policy.cost_a(Action.LEFT, red) == pytest.approx(-1.65)
+    # module A pays for collisions only where it is active (Σcs ≥ 0.1): not for unseen walls
+    assert policy.cost_a(Action.FORWARD, red_hit) == pytest.approx(-1.75 + 1.0)
+    assert policy.cost_a(Action.FORWARD, hit) == 0.0
 
 
 def test_joint_q_and_greedy_minimum() -> None:
     policy = ModularPolicy(RLConfig())
     policy.net_c.load_state(np.zeros((1, 8)), np.array([[0.1], [0.9], [0.1]]))
     policy.net_a.load_state(np.zeros((1, 8)), np.array([[-0.2], [-1.0], [0.0]]))
-    near = Observation(np.full(8, 0.5), np.full(8, 0.25))  # act_C = 1, Σcs = 2 → act_A = 2
+    near = Observation(np.full(8, 0.5), np.full(8, 0.25))  # act_C = 1, Σcs = 2 → act_A = 0.1
     d = policy.decide(near)
+    assert d.act_a == pytest.approx(0.05 * 2.0)
+    np.testing.assert_allclose(d.q, [0.1 - 0.02, 0.9 - 0.1, 0.1])
+    assert d.action == Action.LEFT  # C's dislike of forward here outweighs A's pull
+    policy = ModularPolicy(RLConfig(act_a_gain=1.0))
+    policy.net_c.load_state(np.zeros((1, 8)), np.array([[0.1], [0.9], [0.1]]))
+    policy.net_a.load_state(np.zeros((1, 8)), np.array([[-0.2], [-1.0], [0.0]]))
+    d = policy.decide(near)  # act_A = 2
     np.testing.assert_allclose(d.q, [0.1 - 0.4, 0.9 - 2.0, 0.1])
     assert d.action == Action.FORWARD
     policy.reset()

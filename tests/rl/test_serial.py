@@ -36,8 +36,10 @@ def test_trained_model_runs_200_steps_over_the_serial_link(
     assert len(actions) == 200
     assert speed == (0, 0)  # stopped at the end
     assert set(actions) <= {0, 1, 2}
-    # it drives through the link: from the start pose in open space it goes forward at about
-    # 5 units per step. (Later in the run the emulator's contact friction can pin it against
-    # the red object it approached, where turning in place does nothing; see the RL report.)
+    # it drives through the link without touching anything (no reading reaches the contact
+    # threshold 0.97) and gets somewhere: forward steps are 5 units, random exploration
+    # makes about 1.3 units per step in E2 and the learned policy 3 to 4
+    assert not any(trace.collided)  # type: ignore[attr-defined]
     forward = np.array(trace.forward_mm)  # type: ignore[attr-defined]
-    assert forward[:20].sum() >= 40.0
+    assert forward.sum() >= 2.5 * 200
+    assert actions.count(1) >= 100

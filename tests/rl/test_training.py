@@ -36,25 +36,37 @@ def test_gaussians_are_allocated_and_recorded(short_training: TrainResult) -> No
     assert short_training.gaussians_a[-1] == short_training.policy.net_a.size >= 2
 
 
-def test_collision_detector_fires_at_every_world_contact() -> None:
-    """The robot's own detector (proximity ≥ 0.97) against the world's contact onsets."""
-    config = RLConfig()
-    robot, camera, probe = sim_session(load_arena("e2"), 3)
+def _random_walk(seed: int, steps: int, config: RLConfig) -> tuple[list[bool], list[int]]:
+    """Random actions in E2: the robot's contact test per step, the world's contact count."""
+    robot, camera, probe = sim_session(load_arena("e2"), seed)
     assert probe is not None
 
     async def run() -> tuple[list[bool], list[int]]:
         async with robot, camera:
             trace = await run_controller(robot, camera, RandomController(
-                commands_for(robot, config), np.random.default_rng(3)), 1500, config, probe)
+                commands_for(robot, config), np.random.default_rng(seed)), steps, config, probe)
         return trace.collided, [s.contacts for s in trace.truth]
 
-    detected, contacts = asyncio.run(run())
-    onsets = [i for i in range(1500) if contacts[i + 1] > contacts[i]]
-    assert len(onsets) >= 5  # random exploration does hit things
-    # a contact can begin and end inside one 50 ms step (the body slides off) before the
-    # sensors are read; the detector also looks one step later
-    hits = sum(detected[i] or (i + 1 < len(detected) and detected[i + 1]) for i in onsets)
-    assert hits / len(onsets) >= 0.85
+    return asyncio.run(run())
+
+
+def test_collision_detector_fires_at_every_world_contact() -> None:
+    """The robot's own contact test (proximity ≥ 0.97) against the world's contact onsets.
+
+    The 8 single rays leave gaps: a corner of the E2 boxes touching the body between two rays
+    reads about 0.96 (14 of 16 contacts are seen for seed 3), and a contact can begin and end
+    inside one 50 ms step (the frictionless body slides off) before the sensors are read, so the
+    test also looks one step later and asks for 85 % over three seeds, not every contact.
+    """
+    config = RLConfig()
+    hits = onsets = 0
+    for seed in (3, 4, 5):
+        detected, contacts = _random_walk(seed, 800, config)
+        starts = [i for i in range(800) if contacts[i + 1] > contacts[i]]
+        onsets += len(starts)
+        hits += sum(detected[i] or (i + 1 < len(detected) and detected[i + 1]) for i in starts)
+    assert onsets >= 15  # random exploration does hit things
+    assert hits / onsets >= 0.85
 
 
 def test_camera_colour_sectors_match_the_colour_range_rays() -> None:
@@ -64,7 +76,8 @@ def test_camera_colour_sectors_match_the_colour_range_rays() -> None:
     sectors = ColourSectors(world.model.camera.width, world.model.camera.fov_deg)
     rng = np.random.default_rng(11)
     x0, y0, x1, y1 = arena.bounds()
-    pixels, truth = [], []
+    pixels: list[np.ndarray] = []
+    truth: list[np.ndarray] = []
     while len(pixels) < 150:
         x, y = rng.uniform(x0 + 12, x1 - 12), rng.uniform(y0 + 12, y1 - 12)
         if any(math.hypot(o.x - x, o.y - y) < o.radius + 11 for o in arena.objects):
