@@ -14,8 +14,9 @@ Fault handling, in the order the driver meets it:
   stray) and the unanswered commands are resent, at most `retries` times -> `RobotTimeout`.
   A reply later still than the drain can only be taken for the resent command's reply when it
   carries the same letter: a reading one command old, never another command's data;
-* an error reply (`z,...`, `Command not found`) -> `RobotProtocolError`, not retried: the robot
-  understood the line and said no;
+* an error reply (`z,...`, `Command not found`) to an idempotent command is retried like a
+  timeout, since line noise can damage a command so that the robot refuses it; still refused
+  after the last attempt (or refused at all, for a non-idempotent one) -> `RobotProtocolError`;
 * the port going away (EOF, read error, the pty's other end closed) -> `RobotDisconnected`,
   raised at once to whoever waits and to every later call.
 
@@ -99,6 +100,7 @@ class _Slot:
     resolved: bool = False
 
     def reset(self) -> None:
+        self.refused = None
         self.failure = None
         self.resolved = False
 
@@ -279,7 +281,9 @@ class SerialRobot(Robot):
                 slot.reset()
             self._write(b"".join(self._submit(s) for s in todo))
             timed_out = await self._collect(todo)
-            todo = [s for s in todo if s.reply is None and s.refused is None]
+            retry_refused = attempt < self.retries
+            todo = [s for s in todo if s.reply is None
+                    and (s.refused is None or (retry_refused and _idempotent(s.command)))]
             if timed_out:
                 await self._resync(todo)
             if not todo or not all(_idempotent(s.command) for s in todo):

@@ -223,7 +223,9 @@ def run(
     except KeyboardInterrupt:
         code = 130
     except (RobotError, CameraError) as exc:
-        err.print(f"[red]error:[/red] {escape(f'{rig.source}: {exc}')}", soft_wrap=True)
+        # Driver errors already name their port; say where only when they do not.
+        text = str(exc) if rig.source in str(exc) else f"{rig.source}: {exc}"
+        err.print(f"[red]error:[/red] {escape(text)}", soft_wrap=True)
         code = 1
     finally:
         if live is not None:

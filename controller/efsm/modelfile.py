@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -45,8 +44,11 @@ def load_model(path: str | Path) -> tuple[Model, EfsmDataset, dict[str, Any]]:
         blob = torch.load(path, weights_only=True)
     except FileNotFoundError:
         raise ModelFileError(f"{path}: no such model file") from None
-    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError, ValueError) as e:
-        raise ModelFileError(f"{path}: not a readable model file ({e})") from None
+    except Exception as e:
+        # A damaged zip can break torch's deserialiser in any way (AssertionError, IndexError,
+        # KeyError, ...); whatever it raises, the user's answer is the same: the file is bad.
+        raise ModelFileError(f"{path}: not a readable model file "
+                             f"({type(e).__name__}: {e})") from None
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         raise ModelFileError(f"{path}: not a {FORMAT} file (field 'format')")
     if blob.get("version") != VERSION:

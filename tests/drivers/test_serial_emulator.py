@@ -105,7 +105,8 @@ def test_doctor_fails_on_a_silent_pty() -> None:
 
 
 def test_doctor_fails_on_wrong_answers(fake: FakeKhepera) -> None:
-    fake.faults[("B", 1)] = Fault("error")
+    for attempt in (1, 2, 3):  # the driver retries a refusal; refuse every attempt
+        fake.faults[("B", attempt)] = Fault("error")
     result = CliRunner().invoke(app, ["doctor", "--port", fake.path, "--timeout", "0.1"])
     assert result.exit_code == 3, result.output
     assert "answers wrongly" in result.output

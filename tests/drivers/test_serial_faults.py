@@ -127,19 +127,31 @@ async def test_truncated_reply_is_corrupt_and_resent(fake: FakeKhepera) -> None:
         assert robot.stats.corrupt == 1 and robot.stats.timeouts == 0
 
 
-async def test_error_reply_raises_protocol_error_and_the_link_stays_usable(
+async def test_a_refusal_every_attempt_raises_protocol_error_and_the_link_stays_usable(
         fake: FakeKhepera) -> None:
-    fake.faults[("D", 1)] = Fault("error")
+    for attempt in (1, 2, 3):  # retries=2: three attempts, all refused
+        fake.faults[("D", attempt)] = Fault("error")
     async with robot_on(fake) as robot:
         with pytest.raises(RobotProtocolError, match=r"D,3,4 refused with 'z,Protocol error'"):
             await robot.set_speed(3, 4)
-        assert fake.letters() == "D"  # not retried: the robot understood and said no
+        assert fake.letters() == "DDD"
         assert await robot.read_encoders() == (1000, -2000)
-        assert robot.stats.refused == 1
+        assert robot.stats.refused == 3
 
 
-async def test_error_reply_in_a_pipeline_keeps_the_others_in_order(fake: FakeKhepera) -> None:
-    fake.faults[("N", 1)] = Fault("error")
+async def test_a_one_off_refusal_is_retried_like_line_noise(fake: FakeKhepera) -> None:
+    # Line noise can damage a command so that the robot refuses it: resend once.
+    fake.faults[("D", 1)] = Fault("error")
+    async with robot_on(fake) as robot:
+        await robot.set_speed(3, 4)
+        assert fake.letters() == "DD"
+        assert robot.stats.refused == 1 and robot.stats.retries == 1
+
+
+async def test_an_error_reply_in_a_pipeline_keeps_the_others_in_order(
+        fake: FakeKhepera) -> None:
+    for attempt in (1, 2, 3):
+        fake.faults[("N", attempt)] = Fault("error")
     async with robot_on(fake) as robot:
         with pytest.raises(RobotProtocolError, match="N refused"):
             await robot.transact(Command("N"), Command("H"))
