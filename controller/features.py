@@ -123,25 +123,53 @@ def encoder_delta(new: int, old: int) -> int:
 
 
 class Odometry:
-    """Integrates encoder readings into a pose and a path length (mm)."""
+    """Integrates encoder readings into a pose and a path length (mm).
+
+    The protocol has no checksum, so a bit flip in a digit of an `h` reply still parses. Given
+    the reading's time, a jump no wheel could make (beyond `max_speed` plus a margin) is
+    rejected and counted, and the next plausible reading is integrated from the last good one.
+    After `REANCHOR_AFTER` rejections in a row the counters are taken to have been reset (a
+    `G` command), and the new reading becomes the reference without adding motion.
+    """
+
+    REANCHOR_AFTER = 3
+    MARGIN = 1.5  # on the fastest possible wheel travel
+    SLACK_PULSES = 20  # sensor refresh and timing jitter
 
     def __init__(self, model: RobotModel) -> None:
         self.model = model
         self.pose = Pose(0.0, 0.0, 0.0)
         self.distance_mm = 0.0  # path length, always increasing
+        self.rejected = 0  # implausible readings skipped
         self._last: tuple[int, int] | None = None
+        self._last_t: float | None = None
+        self._rejected_in_row = 0
 
-    def update(self, encoders: tuple[int, int]) -> Pose:
+    def update(self, encoders: tuple[int, int], now: float | None = None) -> Pose:
         if self._last is not None:
             d_left = encoder_delta(encoders[0], self._last[0])
             d_right = encoder_delta(encoders[1], self._last[1])
+            if now is not None and self._last_t is not None and not self._plausible(
+                    d_left, d_right, now - self._last_t):
+                self.rejected += 1
+                self._rejected_in_row += 1
+                if self._rejected_in_row < self.REANCHOR_AFTER:
+                    return self.pose
+                d_left = d_right = 0  # counters were reset: re-anchor, add no motion
             ds, dtheta = self.model.odometry_delta(d_left, d_right)
             mid = self.pose.theta + dtheta / 2.0  # midpoint rule: exact for constant curvature
             self.pose = Pose(self.pose.x + ds * math.cos(mid), self.pose.y + ds * math.sin(mid),
                              self.pose.theta + dtheta)
             self.distance_mm += abs(ds)
+        self._rejected_in_row = 0
         self._last = encoders
+        self._last_t = now
         return self.pose
+
+    def _plausible(self, d_left: int, d_right: int, elapsed_s: float) -> bool:
+        limit = (self.model.max_speed * 100.0 * max(elapsed_s, 0.0) * self.MARGIN
+                 + self.SLACK_PULSES)
+        return abs(d_left) <= limit and abs(d_right) <= limit
 
 
 @dataclass(frozen=True)

@@ -141,7 +141,7 @@ class ControlLoop:
             camera = extract_features(frame, self.features)
         else:
             sensing, frame, camera = await self.robot.sense(), None, None
-        pose = odometry.update(sensing.encoders)
+        pose = odometry.update(sensing.encoders, self.clock.now())
         obs = Observation(
             step=summary.steps, time=self.clock.now() - t0, proximity=sensing.proximity,
             proximity_norm=normalise_proximity(sensing.proximity, self.features.proximity_floor),

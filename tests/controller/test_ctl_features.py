@@ -80,3 +80,24 @@ def test_odometry_straight_turn_and_wrap() -> None:
     odo2.update((2**31 - 100, 2**31 - 100))
     pose = odo2.update((-(2**31) + 150, -(2**31) + 150))  # +250 pulses = 20 mm
     assert pose.x == pytest.approx(20.0)
+
+
+def test_odometry_rejects_a_corrupted_reading_and_reanchors_after_a_reset() -> None:
+    model = load_robot_model("khepera2")  # max 127 pulses per 10 ms
+    odo = Odometry(model)
+    odo.update((0, 0), now=0.0)
+    odo.update((500, 500), now=0.05)  # 100 pulses/10 ms: possible
+    assert odo.distance_mm == pytest.approx(40.0) and odo.rejected == 0
+    # A bit flip turns 1000 into 9000: no wheel travels 8,500 pulses in 50 ms.
+    odo.update((9000, 1000), now=0.10)
+    assert odo.rejected == 1 and odo.distance_mm == pytest.approx(40.0)
+    pose = odo.update((1500, 1500), now=0.15)  # integrated from the last good reading
+    assert odo.distance_mm == pytest.approx(120.0) and pose.x == pytest.approx(120.0)
+    odo.update((60000, 60000), now=10.0)  # 9.85 s later: a long straight run
+    travelled = odo.distance_mm
+    # A `G,0,0` reset shows as a jump on every later reading: re-anchor, add no motion.
+    for i, t in enumerate((10.05, 10.10, 10.15)):
+        odo.update((10 * i, 10 * i), now=t)
+    assert odo.rejected == 4 and odo.distance_mm == pytest.approx(travelled)
+    odo.update((420, 420), now=10.20)
+    assert odo.distance_mm == pytest.approx(travelled + 400 * 0.08)
