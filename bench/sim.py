@@ -71,13 +71,19 @@ WALL_CLOCK: list[float] = []  # best wall-clock rate of each `best` call, in cal
 
 
 def rays_only(world: World, calls: int = 2000) -> tuple[float, float]:
-    """CPU microseconds to cast one step's rays: numpy batch vs one pymunk query per ray."""
-    rays = world._all_rays.in_world(*world.pose)
+    """CPU microseconds to cast one step's rays from the robot's pose, each as the World does
+    it: the numpy batch in the body frame (`FanCaster`), or the rays put in the world frame
+    and one pymunk query per ray."""
+    pose = world.pose
+
+    def pymunk_cast() -> object:
+        return world.pymunk_caster(*world._all_rays.in_world(*pose))
+
     out = []
-    for cast, n in ((world.geometry.cast, calls), (world.pymunk_caster, calls // 10)):
+    for cast, n in ((lambda: world._fan_cast(*pose), calls), (pymunk_cast, calls // 10)):
         cpu = time.process_time()
         for _ in range(n):
-            cast(*rays)
+            cast()
         out.append((time.process_time() - cpu) / n * 1e6)
     return out[0], out[1]
 

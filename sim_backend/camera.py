@@ -20,7 +20,9 @@ every channel (`colour_pixels`), checked by `tests/sim/test_world_camera.py`: ab
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 
@@ -35,10 +37,32 @@ OBSERVED_DISTANCE_MM = 340.0  # efsm landmark ahead → about 100 pixels of its 
 REACHED_DISTANCE_MM = 145.0  # efsm landmark ahead → about 600 pixels of its colour
 NOISE_BANK = 1 << 18
 SHADES = 32
+BACKGROUND, FLOOR, WALL, OBJECT = range(4)  # palette blocks of one entry per column
+
+
+@lru_cache(maxsize=8)
+def _column_tables(width: int, height: int) -> tuple[npt.NDArray[np.uint16], ...]:
+    """Label columns by the rows where things start, indexed by a·(H + 1) + b, a, b in 0..H.
+
+    walls[a, b]: background above row a, wall from a, floor from b (the floor wins);
+    spans[a, b]: the object's block on rows a..b−1, 0 elsewhere. Values are palette blocks
+    times `width`, so adding the column number gives the palette index."""
+    rows = np.arange(height)
+    a = np.arange(height + 1)[:, None, None]
+    b = np.arange(height + 1)[None, :, None]
+    walls = np.where(rows >= b, FLOOR, np.where(rows >= a, WALL, BACKGROUND)) * width
+    spans = np.where((rows >= a) & (rows < b), OBJECT, BACKGROUND) * width
+    return (walls.reshape(-1, height).astype(np.uint16),
+            spans.reshape(-1, height).astype(np.uint16))
 
 
 class CameraRenderer:
-    """Renders frames from the hits of its column rays (`fan`), cast by the World."""
+    """Renders frames from the hits of its column rays (`fan`), cast by the World.
+
+    Each column is a run of background, wall and floor rows with perhaps an object's rows on
+    top, so a frame is the column label patterns looked up by where each run starts
+    (`_column_tables`), a per-column palette, one `take`, and a window of a noise bank: a
+    handful of whole-array operations instead of several per pixel mask."""
 
     def __init__(self, model: CameraModel, arena: Arena, geometry: Geometry,
                  rng: np.random.Generator) -> None:
@@ -51,10 +75,20 @@ class CameraRenderer:
         zeros = [0.0] * w
         self.fan = RayFan(zeros, zeros, [float(a) for a in angles])
         self.cos_col = np.cos(angles)
-        self.rows = (np.arange(h, dtype=np.float64) + 0.5)[:, None]  # (H, 1)
         self.geometry = geometry
         self.wall_top = arena.wall_height - self.mount
         self.object_top = geometry.object_height - self.mount
+        # Row r (centre r + ½) shows a surface edge at row coordinate e iff r + ½ >= e, i.e.
+        # r >= ceil(e − ½); the edges are e = H/2 ∓ f·height/z (products kept in this order
+        # so the edges are the same floats as a per-pixel test would compute).
+        self._half = h / 2.0
+        self._wall_edges = np.array([[-(self.focal * self.wall_top)],
+                                     [self.focal * self.mount]])  # (2, 1): top, floor
+        # (2, objects): each object's top edge and the floor edge, as for the walls
+        self._object_edges = np.stack([-(self.focal * self.object_top),
+                                       np.full(len(self.object_top), self.focal * self.mount)])
+        self._wall_table, self._span_table = _column_tables(w, h)
+        self._columns = np.arange(w, dtype=np.uint16)[:, None]
         # Noise comes from a bank drawn once from the seed (Gaussian, cut at ±4σ); each frame
         # adds a window of it at a random offset. Drawing 14,400 Gaussians per frame would cost
         # more than the rest of a control step; per-pixel statistics are the same. Palette
@@ -66,50 +100,61 @@ class CameraRenderer:
             bank = np.clip(np.rint(rng.normal(0.0, model.noise_sigma, NOISE_BANK + h * w * 3)),
                            -self.cut, self.cut)
             self.noise = bank.astype(np.int16).astype(np.uint8)  # two's complement wrap
-        # Each pixel gets a palette label: 0 background, 1 floor, 2 + column for that column's
-        # wall, 2 + W + k for object k; the frame is one `take` from the (labels, 3) palette.
-        n_labels = 2 + w + len(arena.objects)
-        self.label_dtype = np.uint8 if n_labels <= 256 else np.uint16
-        self.wall_label = (2 + np.arange(w)).astype(self.label_dtype)[None, :]
-        # wall·wall_label + floor·floor_step, in wrapping unsigned arithmetic, is 1 on the floor
-        self.floor_step = (1 - self.wall_label.astype(np.int64)).astype(self.label_dtype)
-        self.object_label = (2 + w + np.arange(len(arena.objects))).astype(self.label_dtype)
-        self.palette = np.zeros((n_labels, 3), dtype=np.uint8)
+        # The palette holds RGB + a pad byte per entry, viewed as uint32, so the frame's
+        # gather moves 4-byte words; OpenCV then drops the pad channel.
+        self.palette = np.zeros((4 * w, 4), dtype=np.uint8)
         fixed = np.array([arena.background_colour, arena.floor_colour], dtype=np.float64)
-        self.palette[:2] = self._palette_colours(fixed)
-        self.palette[2 + w:] = self._palette_colours(geometry.object_colour)
+        rgb = self._palette_colours(fixed)
+        self.palette[BACKGROUND * w:(BACKGROUND + 1) * w, :3] = rgb[0]
+        self.palette[FLOOR * w:(FLOOR + 1) * w, :3] = rgb[1]
+        self.palette32 = self.palette.view(np.uint32).reshape(-1)
+        self.object_colours32 = self._packed(self._palette_colours(geometry.object_colour))
         # walls are shaded 0.7..1.0 by the angle of incidence, in SHADES levels
         levels = 0.7 + 0.3 * np.linspace(0.0, 1.0, SHADES)
         wall_rgb = np.array(arena.wall_colour, dtype=np.float64)
-        self.wall_shades = self._palette_colours(wall_rgb[None, :] * levels[:, None])
+        self.wall_shades32 = self._packed(
+            self._palette_colours(wall_rgb[None, :] * levels[:, None]))
 
     def _palette_colours(self, rgb: FloatArray) -> npt.NDArray[np.uint8]:
         packed: npt.NDArray[np.uint8] = np.clip(np.rint(rgb), self.cut, 255 - self.cut).astype(
             np.uint8)
         return packed
 
-    def render(self, hits: RayHits, dx: FloatArray, dy: FloatArray,
-               rng: np.random.Generator) -> Frame:
-        geo, rows, f, half = self.geometry, self.rows, self.focal, self.height / 2.0
+    @staticmethod
+    def _packed(rgb: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint32]:
+        out = np.zeros((rgb.shape[0], 4), dtype=np.uint8)
+        out[:, :3] = rgb
+        packed: npt.NDArray[np.uint32] = out.view(np.uint32).reshape(-1)
+        return packed
+
+    def _starts(self, edges: FloatArray) -> npt.NDArray[np.intp]:
+        """First row at or below each edge (row coordinates), within 0..H."""
+        rows = np.ceil(edges - 0.5)
+        out: npt.NDArray[np.intp] = np.minimum(np.maximum(rows, 0.0), self.height).astype(
+            np.intp)
+        return out
+
+    def render(self, hits: RayHits, rng: np.random.Generator) -> Frame:
+        w, h1, half = self.width, self.height + 1, self._half
         inv_z = 1.0 / np.maximum(hits.wall_t * self.cos_col, 1e-6)
-        wall = (rows >= half - f * self.wall_top * inv_z).astype(self.label_dtype)
-        floor = (rows >= half + f * self.mount * inv_z).astype(self.label_dtype)
-        label = wall * self.wall_label + floor * self.floor_step  # 0, 1 or 2 + column
+        top, floor = self._starts(half + self._wall_edges * inv_z)
+        labels = self._wall_table.take(top * h1 + floor, axis=0)  # (W, H)
         front = hits.hits_object
         if front.any():
-            idx = np.maximum(hits.object_index, 0)
+            idx = hits.object_index
             inv_zo = 1.0 / np.maximum(hits.object_t * self.cos_col, 1e-6)
-            mask = ((rows >= half - f * self.object_top[idx] * inv_zo)
-                    & (rows < half + f * self.mount * inv_zo) & front)
-            label = np.where(mask, self.object_label[idx], label)
-        normal = geo.wall_normal[np.maximum(hits.wall_index, 0)]
-        incidence = np.abs(normal[:, 0] * dx + normal[:, 1] * dy)
-        shade = (incidence * (SHADES - 1)).astype(np.intp)
-        self.palette[2:2 + self.width] = self.wall_shades[shade]
-        frame: Frame = self.palette.take(label, axis=0)
+            start, end = self._starts(half + self._object_edges[:, idx] * inv_zo)
+            spans = self._span_table.take(np.where(front, start * h1 + end, 0), axis=0)
+            np.maximum(labels, spans, out=labels)
+            self.palette32[OBJECT * w:(OBJECT + 1) * w] = self.object_colours32[idx]
+        shade = (hits.wall_incidence * (SHADES - 1)).astype(np.intp)
+        self.palette32[WALL * w:(WALL + 1) * w] = self.wall_shades32[shade]
+        labels += self._columns
+        rgba = self.palette32.take(labels.T).view(np.uint8).reshape(self.height, w, 4)
+        frame: Frame = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
         if self.noise is not None:
-            start = int(rng.integers(0, NOISE_BANK))
-            frame += self.noise[start:start + frame.size].reshape(frame.shape)
+            offset = int(rng.integers(0, NOISE_BANK))
+            frame += self.noise[offset:offset + frame.size].reshape(frame.shape)
         return frame
 
 

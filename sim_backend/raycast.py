@@ -1,13 +1,23 @@
 """The hot path: cast many rays at once against every wall segment and object circle.
 
-All rays of a sensor group (IR fans, colour range, camera columns) go through one call of
-`Geometry.cast`, which works on (rays × segments) and (rays × circles) numpy arrays; pymunk is
-used only for bodies and collisions. Distances are in world units along unit direction vectors.
+All rays of a step (IR fans, colour range, camera columns) go through one cast working on
+(rays × items) numpy arrays; pymunk is used only for bodies and collisions. Distances are in
+world units along unit direction vectors.
+
+Why it is arranged this way: at this size each numpy call costs about a microsecond whatever
+its length, so the cast is written as few whole-array operations as possible. Every quantity the
+intersection tests need (denominators and numerators of the segment tests, closest approach and
+miss distance of the circle tests, the wall's incidence cosine) is bilinear in a per-ray feature
+row (dx, dy, ox, oy, 1, ox·dy − oy·dx, ox·dx + oy·dy) and a per-item column. For rays fixed to
+the robot (`FanCaster`) the feature rows are constant in the body frame and the item columns are
+linear in the pose terms (1, cos θ, sin θ, …), so one step's cast starts with two small matrix
+products, then about twenty element-wise operations.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -17,30 +27,48 @@ from sim_backend.arena import Arena
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
 
+N_FEATURES = 7  # dx, dy, ox, oy, 1, L = ox·dy − oy·dx, P = ox·dx + oy·dy
+N_POSE = 7  # 1, c, s, X = c·x + s·y, Y = −s·x + c·y, x, y  (c, s = cos θ, sin θ)
 
-@dataclass(frozen=True)
-class RayHits:
-    """Nearest wall and nearest object along each ray (inf and -1 where nothing is hit)."""
+
+class RayHits(NamedTuple):
+    """Nearest wall and nearest object along each ray (inf and -1 where nothing is hit).
+
+    `wall_incidence` is |cos| of the angle between the ray and the nearest wall's normal (1
+    square on, 0 grazing or where no wall is hit). A named tuple: it is built every step."""
 
     wall_t: FloatArray
     wall_index: IntArray
     object_t: FloatArray
     object_index: IntArray
     hits_object: npt.NDArray[np.bool_]  # the object is nearer than the wall
+    wall_incidence: FloatArray
 
     @classmethod
     def of(cls, wall_t: FloatArray, wall_index: IntArray, object_t: FloatArray,
-           object_index: IntArray) -> RayHits:
-        return cls(wall_t, wall_index, object_t, object_index, object_t < wall_t)
+           object_index: IntArray, wall_incidence: FloatArray) -> RayHits:
+        return cls(wall_t, wall_index, object_t, object_index, object_t < wall_t,
+                   wall_incidence)
 
     def part(self, sl: slice) -> RayHits:
         return RayHits(self.wall_t[sl], self.wall_index[sl], self.object_t[sl],
-                       self.object_index[sl], self.hits_object[sl])
+                       self.object_index[sl], self.hits_object[sl], self.wall_incidence[sl])
 
     @property
     def t(self) -> FloatArray:
         """Distance to the first thing hit, wall or object."""
         return np.minimum(self.wall_t, self.object_t)
+
+
+def ray_features(ox: FloatArray, oy: FloatArray, dx: FloatArray, dy: FloatArray) -> FloatArray:
+    """(R, N_FEATURES) rows for rays from (ox, oy) along unit (dx, dy)."""
+    return np.stack([dx, dy, ox, oy, np.ones_like(ox), ox * dy - oy * dx, ox * dx + oy * dy],
+                    axis=1)
+
+
+def _pose_terms(x: float, y: float, theta: float) -> FloatArray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([1.0, c, s, c * x + s * y, -s * x + c * y, x, y])
 
 
 class Geometry:
@@ -65,60 +93,100 @@ class Geometry:
         self.object_colour = np.array([o.colour for o in objs], dtype=np.float64).reshape(-1, 3)
         self.object_red = np.array([o.is_red for o in objs], dtype=bool)
         self.n_walls, self.n_objects = len(walls), len(objs)
-        # rows of shape (1, N): broadcast against (R, 1) ray columns
-        self.seg_ax, self.seg_ay = self.seg_a[None, :, 0].copy(), self.seg_a[None, :, 1].copy()
-        self.seg_ex, self.seg_ey = self.seg_e[None, :, 0].copy(), self.seg_e[None, :, 1].copy()
-        self.circ_x, self.circ_y = self.circ_c[None, :, 0].copy(), self.circ_c[None, :, 1].copy()
-        self._arange: dict[int, IntArray] = {}
+        #: reflectivity by `hit_index` (walls, then objects, then 0 for "nothing": index -1)
+        self.hit_reflectivity = np.concatenate(
+            [self.wall_reflectivity, self.object_reflectivity, [0.0]])
+        self._basis = self._item_basis()
+        self._circle_r2 = np.concatenate([[-1.0], self.circ_r2])[:, None]  # the zero row misses
+        self._identity = _pose_terms(0.0, 0.0, 0.0)
+
+    def _item_basis(self) -> FloatArray:
+        """B of shape (N_POSE, M · N_FEATURES): item rows = (pose terms @ B).reshape(M, F).
+
+        Rows, in blocks of nw + 1 per wall quantity and no + 1 per object quantity: den, nt,
+        ns' (the segment test's denominator and the numerators of t and of s − ½), the
+        incidence cosine, then b and perp (distance along the ray to the closest approach of a
+        circle, and the miss distance there). Each block starts with a zero row, an item that no
+        ray hits, so that `argmin` lands on it (index 0, hence −1 after the shift) exactly when
+        a ray hits nothing. Everything is in the body frame: p ↦ R(−θ)(p − (x, y))."""
+        nw, no = self.n_walls, self.n_objects
+        w1, o1 = nw + 1, no + 1
+        basis = np.zeros((N_POSE, 4 * w1 + 2 * o1, N_FEATURES))
+        one, c, s, big_x, big_y, px, py = range(N_POSE)
+
+        def vec(vx: FloatArray, vy: FloatArray) -> tuple[FloatArray, FloatArray]:
+            """Pose coefficients of a world vector's body-frame components (x', y')."""
+            cx, cy = np.zeros((N_POSE, len(vx))), np.zeros((N_POSE, len(vx)))
+            cx[c], cx[s] = vx, vy
+            cy[c], cy[s] = vy, -vx
+            return cx, cy
+
+        def point(vx: FloatArray, vy: FloatArray) -> tuple[FloatArray, FloatArray]:
+            cx, cy = vec(vx, vy)
+            cx[big_x] = cy[big_y] = -1.0
+            return cx, cy
+
+        dx, dy, ox, oy, unit, lf, pf = range(N_FEATURES)
+        minus_one = -(np.arange(N_POSE) == one).astype(np.float64)[:, None]  # the constant −1
+        ax, ay = point(self.seg_a[:, 0], self.seg_a[:, 1])
+        ex, ey = vec(self.seg_e[:, 0], self.seg_e[:, 1])
+        nx, ny = vec(self.wall_normal[:, 0], self.wall_normal[:, 1])
+        k = np.zeros((N_POSE, nw))  # cross(a − pose, e), rotation invariant
+        k[one] = self.seg_a[:, 0] * self.seg_e[:, 1] - self.seg_a[:, 1] * self.seg_e[:, 0]
+        k[px], k[py] = -self.seg_e[:, 1], self.seg_e[:, 0]
+        den, nt, ns, inc = (slice(i * w1 + 1, (i + 1) * w1) for i in range(4))
+        basis[:, den, dx], basis[:, den, dy] = ey, -ex  # d × e'
+        basis[:, nt, unit], basis[:, nt, ox], basis[:, nt, oy] = k, -ey, ex  # (a'−o) × e'
+        basis[:, ns, dy], basis[:, ns, dx], basis[:, ns, lf] = ax, -ay, minus_one  # (a'−o) × d
+        basis[:, ns] -= 0.5 * basis[:, den]
+        basis[:, inc, dx], basis[:, inc, dy] = nx, ny
+        cx, cy = point(self.circ_c[:, 0], self.circ_c[:, 1])
+        b = slice(4 * w1 + 1, 4 * w1 + o1)
+        perp = slice(4 * w1 + o1 + 1, 4 * w1 + 2 * o1)
+        basis[:, b, dx], basis[:, b, dy], basis[:, b, pf] = cx, cy, minus_one  # (c'−o)·d
+        basis[:, perp, dy], basis[:, perp, dx], basis[:, perp, lf] = cx, -cy, minus_one
+        return basis.reshape(N_POSE, -1)
+
+    def items_at(self, terms: FloatArray) -> FloatArray:
+        """(M, N_FEATURES) item rows for pose terms (see `_pose_terms`)."""
+        out: FloatArray = (terms @ self._basis).reshape(-1, N_FEATURES)
+        return out
 
     def cast(self, ox: FloatArray, oy: FloatArray, dx: FloatArray, dy: FloatArray) -> RayHits:
-        """Rays from (ox, oy) along unit (dx, dy); all arguments shape (R,).
+        """Rays in the world frame from (ox, oy) along unit (dx, dy); all arguments shape (R,)."""
+        features = ray_features(ox, oy, dx, dy)
+        return self.hits(self.items_at(self._identity) @ features.T, np.arange(len(ox)))
 
-        Each numpy call here costs about a microsecond whatever the array size, so the
-        formulas are arranged for the fewest whole-array operations.
-        """
-        n_rays = ox.shape[0]
-        ar = self._arange.get(n_rays)
-        if ar is None:
-            ar = self._arange[n_rays] = np.arange(n_rays)
-        ox, oy, dx, dy = ox[:, None], oy[:, None], dx[:, None], dy[:, None]
-        inf = np.inf
+    def hits(self, y: FloatArray, ar: IntArray) -> RayHits:
+        """Nearest hits from the (M, R) products of item rows and ray feature columns."""
+        w1 = self.n_walls + 1
         with np.errstate(divide="ignore", invalid="ignore"):
-            if self.n_walls:
-                ex, ey = self.seg_ex, self.seg_ey
-                wx = self.seg_ax - ox
-                wy = self.seg_ay - oy
-                den = dx * ey - dy * ex
-                t = (wx * ey - wy * ex) / den
-                s = (wx * dy - wy * dx) / den
-                # 0 <= s <= 1 ⇔ s·(1 − s) >= 0; NaN and ±inf (parallel rays) compare false
-                t = np.where((t >= 0.0) & (s * (1.0 - s) >= 0.0), t, inf)
-                wall_index = np.argmin(t, axis=1)
-                wall_t = t[ar, wall_index]
-            else:
-                wall_t = np.full(n_rays, inf)
-                wall_index = np.zeros(n_rays, dtype=np.intp)
-            if self.n_objects:
-                px = self.circ_x - ox
-                py = self.circ_y - oy
-                b = px * dx + py * dy  # distance along the ray to the closest approach
-                perp = px * dy - py * dx  # and the miss distance there
-                root = np.sqrt(self.circ_r2 - perp * perp)  # NaN where the ray misses
-                # entry point, or 0 when the ray starts inside (its exit is still ahead)
-                tc = np.where(b + root >= 0.0, np.maximum(b - root, 0.0), inf)
-                object_index = np.argmin(tc, axis=1)
-                object_t = tc[ar, object_index]
-            else:
-                object_t = np.full(n_rays, inf)
-                object_index = np.zeros(n_rays, dtype=np.intp)
-        wall_index = np.where(wall_t < inf, wall_index, -1)
-        object_index = np.where(object_t < inf, object_index, -1)
-        return RayHits.of(wall_t, wall_index, object_t, object_index)
+            # |s − ½| <= ½ is 0 <= s <= 1, and NaN and ±inf
+            # (parallel rays, the zero rows) compare false
+            den = y[:w1]
+            t = y[w1:2 * w1] / den
+            t = np.where((t >= 0.0) & (np.abs(y[2 * w1:3 * w1] / den) <= 0.5), t, np.inf)
+            wall = t.argmin(0)
+            wall_t = t[wall, ar]
+            incidence = np.abs(y[3 * w1:4 * w1][wall, ar])
+            o1 = (y.shape[0] - 4 * w1) // 2
+            b, perp = y[4 * w1:4 * w1 + o1], y[4 * w1 + o1:]
+            root = np.sqrt(self._circle_r2 - perp * perp)  # NaN where the ray misses
+            # entry point, or 0 when the ray starts inside (its exit is still ahead)
+            tc = np.where(b + root >= 0.0, np.maximum(b - root, 0.0), np.inf)
+            obj = tc.argmin(0)
+            object_t = tc[obj, ar]
+        return RayHits.of(wall_t, wall - 1, object_t, obj - 1, incidence)
 
-    def reflectivity(self, hits: RayHits) -> FloatArray:
-        """IR reflectivity of whatever each ray hits first (0 where nothing)."""
-        wall = np.where(hits.wall_index >= 0, self.wall_reflectivity[hits.wall_index], 0.0)
-        if not self.circ_r.shape[0]:
-            return wall
-        obj = self.object_reflectivity[hits.object_index]
-        return np.where(hits.hits_object, obj, wall)
+class FanCaster:
+    """Casts a fixed set of rays given in the body frame, for a robot at any pose."""
+
+    def __init__(self, geometry: Geometry, ox: FloatArray, oy: FloatArray, dx: FloatArray,
+                 dy: FloatArray) -> None:
+        self.geometry = geometry
+        self.features = np.ascontiguousarray(ray_features(ox, oy, dx, dy).T)  # (F, R)
+        self.ar = np.arange(len(ox))
+
+    def __call__(self, x: float, y: float, theta: float) -> RayHits:
+        geo = self.geometry
+        return geo.hits(geo.items_at(_pose_terms(x, y, theta)) @ self.features, self.ar)

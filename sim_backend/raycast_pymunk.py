@@ -39,8 +39,9 @@ class PymunkCaster:
     """Casts rays in `space_of()` (the World's current space), skipping the robot's body."""
 
     def __init__(self, space_of: Callable[[], pymunk.Space], max_length: float,
-                 camera_from: int) -> None:
+                 camera_from: int, wall_normal: FloatArray) -> None:
         self.space_of = space_of
+        self.wall_normal = wall_normal.reshape(-1, 2)  # unit normals, (walls, 2)
         self.length = max_length
         self.camera_from = camera_from  # rays from here on also need the wall behind an object
         self.any_static = pymunk.ShapeFilter(mask=WALLS | OBJECTS)
@@ -69,4 +70,9 @@ class PymunkCaster:
                 if behind is not None and behind.shape is not None:
                     wall_t[k] = behind.alpha * length
                     wall_i[k] = behind.shape.collision_type - WALL_TYPE_BASE
-        return RayHits.of(wall_t, wall_i, object_t, object_i)
+        # the incidence cosine from the wall's normal, as the numpy cast has it
+        incidence = np.zeros(n)
+        if len(self.wall_normal):
+            normal = self.wall_normal[wall_i]
+            incidence = np.where(wall_i >= 0, np.abs(normal[:, 0] * dx + normal[:, 1] * dy), 0.0)
+        return RayHits.of(wall_t, wall_i, object_t, object_i, incidence)

@@ -13,10 +13,12 @@ the body's actual motion (a wheel pushing against a wall stalls). Contacts are c
 callbacks: `collisions` counts onsets (free → touching), `in_contact` says touching now.
 
 Sensors cast every ray of a step (IR fans, colour range, camera columns) in one vectorised batch
-(`sim_backend.raycast`), the first time any sensor is read after the robot moved; arenas of more
-than `VECTOR_LIMIT` segments + objects use pymunk's spatial index instead. Every random number
-comes from one `numpy.random.Generator(seed)`; `snapshot()` captures it with the pymunk space, so
-`restore()` replays the same future bit for bit.
+(`sim_backend.raycast.FanCaster`: body-frame rays, precomputed), the first time any sensor is
+read after the robot moved; arenas of more than `VECTOR_LIMIT` segments + objects use pymunk's
+spatial index instead. Per-step costs are kept to few numpy calls (bench/sim.py), and the
+physics sub-steps call chipmunk directly (pymunk's Python wrappers cost more than the physics).
+Every random number comes from one `numpy.random.Generator(seed)`; `snapshot()` captures it with
+the pymunk space, so `restore()` replays the same future bit for bit.
 """
 
 from __future__ import annotations
@@ -30,11 +32,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import pymunk
+from pymunk._chipmunk import lib as chipmunk
 
 from protocol.robot_model import RobotModel, load_robot_model
 from sim_backend.arena import Arena
 from sim_backend.camera import CameraRenderer, Frame
-from sim_backend.raycast import FloatArray, Geometry, RayHits
+from sim_backend.raycast import FanCaster, FloatArray, Geometry, RayHits
 from sim_backend.raycast_pymunk import ROBOT, VECTOR_LIMIT, PymunkCaster, tag_static_shapes
 from sim_backend.sensors import (
     READING_MAX,
@@ -42,7 +45,6 @@ from sim_backend.sensors import (
     RayFan,
     ambient_light,
     colour_range_fan,
-    colour_range_values,
     ir_fan,
 )
 
@@ -114,6 +116,7 @@ class World:
         self.space.add(self.body, shape, self.control, pivot, gear)
         tag_static_shapes(self.space, len(arena.walls))
         self._hook()
+        self._chipmunk_handles()
         self.set_pose(arena.start.x, arena.start.y, arena.start.theta)
 
         self.time = 0.0
@@ -140,6 +143,7 @@ class World:
         # square to the sensor reads the table value whatever the fan's spread.
         self._ir_axial = np.tile(np.cos(np.radians(offsets)), 8)
         self._ir_mean = np.kron(np.eye(8), np.full(m.ir.rays, 1.0 / m.ir.rays))  # (8, 8·rays)
+        self._dark = np.full(8, float(m.ambient.dark))
         self._sensor_x = np.array([p[0] for p in poses])
         self._sensor_y = np.array([p[1] for p in poses])
         self._sensor_facing = np.radians([p[2] for p in poses])
@@ -158,11 +162,17 @@ class World:
         self._ir_part = slice(0, n_ir)
         self._colour_part = slice(n_ir, n_ir + n_cr)
         self._camera_part = slice(n_ir + n_cr, None)
-        self._hits: tuple[RayHits, FloatArray, FloatArray] | None = None
+        self._fan_cast = FanCaster(self.geometry, self._all_rays.x, self._all_rays.y,
+                                   self._all_rays.cos, self._all_rays.sin)
+        self._hits: RayHits | None = None
+        # per colour-range ray: is the object it would hit red (index −1, nothing: False)
+        self._red_by_index = np.append(self.geometry.object_red, False)
+        self._cr_groups = np.kron(np.eye(cr.groups), np.ones(cr.rays // cr.groups))
         xmin, ymin, xmax, ymax = arena.bounds()
         self.pymunk_caster = PymunkCaster(lambda: self.space,
                                           2.0 * math.hypot(xmax - xmin, ymax - ymin),
-                                          self._camera_part.start or 0)
+                                          self._camera_part.start or 0,
+                                          self.geometry.wall_normal)
         n_items = len(arena.walls) + len(arena.objects)
         #: casts rays (ox, oy, dx, dy) → RayHits: numpy for all rays at once, or pymunk's
         #: index for very large arenas (bench/sim.py forces either to compare them)
@@ -188,24 +198,31 @@ class World:
         per_mm = 1.0 / m.mm_per_pulse
         noise = m.wheel_speed_noise
         if noise > 0:
-            factors = (1.0 + self.rng.uniform(-noise, noise, size=(n, 2))).tolist()
+            # the same numbers as 1 + rng.uniform(-noise, noise, (n, 2)), without the array
+            factors = [1.0 + (-noise + 2.0 * noise * u) for u in self.rng.random(2 * n).tolist()]
         else:
-            factors = [[1.0, 1.0]] * n
-        body, control, space, dt_phys = self.body, self.control, self.space, self.physics_dt
+            factors = [1.0] * (2 * n)
+        dt_phys = self.physics_dt
         base = m.wheel_base_mm
         tl, tr = self._target[0] * unit, self._target[1] * unit
-        x0, y0 = body.position
-        a0 = a = body.angle
-        for fl, fr in factors:
-            vl, vr = tl * fl, tr * fr
+        x0, y0, a0 = self.pose
+        a = a0
+        # Chipmunk directly: pymunk's property and `Space.step` wrappers cost more than the
+        # physics of a step here. The wrappers' extra work (deferred adds and removes, post-step
+        # callbacks) is never needed: nothing changes the space while it steps.
+        c_space, c_body, c_control = self._c_space, self._c_body, self._c_control
+        set_velocity, set_spin = chipmunk.cpBodySetVelocity, chipmunk.cpBodySetAngularVelocity
+        space_step, get_angle = chipmunk.cpSpaceStep, chipmunk.cpBodyGetAngle
+        for i in range(0, 2 * n, 2):
+            vl, vr = tl * factors[i], tr * factors[i + 1]
             v = 0.5 * (vl + vr)
-            control.velocity = (v * math.cos(a), v * math.sin(a))
-            control.angular_velocity = (vr - vl) / base
-            space.step(dt_phys)
-            a = body.angle
+            set_velocity(c_control, (v * math.cos(a), v * math.sin(a)))
+            set_spin(c_control, (vr - vl) / base)
+            space_step(c_space, dt_phys)
+            a = get_angle(c_body)
         # What each wheel rolled, from the body's actual motion over the call: the chord of an
         # arc points along the mean heading, so this is exact for steady wheel speeds.
-        x1, y1 = body.position
+        x1, y1, _ = self.pose
         mid = 0.5 * (a0 + a)
         forward = (x1 - x0) * math.cos(mid) + (y1 - y0) * math.sin(mid)
         turn = (a - a0) * half_base
@@ -243,8 +260,8 @@ class World:
 
     @property
     def pose(self) -> tuple[float, float, float]:
-        x, y = self.body.position
-        return float(x), float(y), float(self.body.angle)
+        p = chipmunk.cpBodyGetPosition(self._c_body)
+        return float(p.x), float(p.y), float(chipmunk.cpBodyGetAngle(self._c_body))
 
     def set_pose(self, x: float, y: float, theta: float) -> None:
         self.body.position = (x, y)
@@ -265,19 +282,25 @@ class World:
         return self._speed
 
     # --- sensors --------------------------------------------------------------------------
-    def _cast(self, part: slice) -> tuple[RayHits, FloatArray, FloatArray]:
+    def _cast(self) -> RayHits:
+        """Every ray of the step, cast once per pose. `geometry.cast` on the World's own rays
+        is answered by `FanCaster`, the same cast with the per-ray work precomputed."""
         if self._hits is None:
             x, y, theta = self.pose
-            ox, oy, dx, dy = self._all_rays.in_world(x, y, theta)
-            self._hits = self.caster(ox, oy, dx, dy), dx, dy
-        hits, dx, dy = self._hits
-        return hits.part(part), dx[part], dy[part]
+            if self.caster == self.geometry.cast:
+                self._hits = self._fan_cast(x, y, theta)
+            else:
+                self._hits = self.caster(*self._all_rays.in_world(x, y, theta))
+        return self._hits
 
     def ir_noise_free(self) -> FloatArray:
         """The 8 proximity readings before noise and rounding (for calibration and tests)."""
-        hits, _, _ = self._cast(self._ir_part)
-        d = np.maximum(hits.t - self._ir_back, 0.0) * self._ir_axial
-        per_ray = self.ir_curve(d) * self.geometry.reflectivity(hits)
+        hits, part = self._cast(), self._ir_part
+        t = np.minimum(hits.wall_t[part], hits.object_t[part])
+        d = (t - self._ir_back) * self._ir_axial  # < 0 reads as 0: the curve's left end
+        hit = np.where(hits.hits_object[part], hits.object_index[part] + self.geometry.n_walls,
+                       hits.wall_index[part])
+        per_ray = self.ir_curve(d) * self.geometry.hit_reflectivity[hit]
         out: FloatArray = self._ir_mean @ per_ray
         return out
 
@@ -293,23 +316,25 @@ class World:
             sy = y + s * self._sensor_x + c * self._sensor_y
             value = ambient_light(sx, sy, self._sensor_facing + theta, self._lamps, dark)
         else:
-            value = np.full(8, dark)
+            value = self._dark
         return self._noisy_reading(value, self.model.ambient.noise_sigma)
 
     def _noisy_reading(self, value: FloatArray, sigma: float) -> npt.NDArray[np.int64]:
         if sigma > 0:
             value = value + sigma * self.rng.standard_normal(value.shape[0])
-        return np.clip(np.rint(value), 0, READING_MAX, out=value).astype(np.int64)
+        # minimum/maximum rather than np.clip, whose wrapper costs more than the 8 values
+        return np.minimum(np.maximum(np.rint(value), 0.0), READING_MAX).astype(np.int64)
 
     def colour_range(self) -> FloatArray:
-        hits, _, _ = self._cast(self._colour_part)
-        red = hits.hits_object & self.geometry.object_red[np.maximum(hits.object_index, 0)]
-        cr = self.model.colour_range
-        return colour_range_values(hits.t, red, cr.groups, cr.scale)
+        """`colour_range_values` of the colour rays, with the per-arena lookups precomputed."""
+        hits, part = self._cast(), self._colour_part
+        red = self._red_by_index[hits.object_index[part]] & hits.hits_object[part]
+        inv = red / np.maximum(hits.object_t[part], 1e-9)  # a red hit is the nearest thing
+        out: FloatArray = self.model.colour_range.scale * (self._cr_groups @ inv)
+        return out
 
     def camera(self) -> Frame:
-        hits, dx, dy = self._cast(self._camera_part)
-        return self.renderer.render(hits, dx, dy, self.rng)
+        return self.renderer.render(self._cast().part(self._camera_part), self.rng)
 
     # --- state ----------------------------------------------------------------------------
     def snapshot(self) -> WorldState:
@@ -340,3 +365,9 @@ class World:
         self.control = next(b for b in space.bodies if b.body_type == pymunk.Body.KINEMATIC)
         self._hits = None
         self._hook()
+        self._chipmunk_handles()
+
+    def _chipmunk_handles(self) -> None:
+        self._c_space = getattr(self.space, "_space")  # noqa: B009 (pymunk's private handles)
+        self._c_body = getattr(self.body, "_body")  # noqa: B009
+        self._c_control = getattr(self.control, "_body")  # noqa: B009

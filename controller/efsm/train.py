@@ -35,14 +35,16 @@ class TrainConfig:
     generalises badly (chapter-like graph, 87 BPs: horizon-1 symbol accuracy 0.52 against 0.97
     with windows of 8); None trains on the single unbroken sequence.
     input_noise: Gaussian σ added to the (s, d) inputs at every iteration, so the network
-    learns to tolerate its own imperfect predictions fed back in closed loop.
+    learns to tolerate its own imperfect predictions fed back in closed loop (efsm arena,
+    trained on seed 1, held-out seeds 101/102: symbol accuracy at horizon 4 0.82/0.88 with
+    σ = 0.05, 0.88/0.93 with σ = 0.1).
     """
 
     iterations: int = 5000
     learning_rate: float = 0.01  # Adam; the last fifth of the run decays it tenfold
     weight_decay: float = 0.0
     window: int | None = 8
-    input_noise: float = 0.05
+    input_noise: float = 0.1
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -1,0 +1,73 @@
+"""Is the arena, as the robot experiences it, an EFSM? Per (true state, decision): the next
+state, symbol and d under several fresh noise seeds, from one saved world per state.
+
+Run: .venv/bin/python -m bench.efsm_determinism [--arena efsm] [--seed 101] [--points 40]
+(as a module: run as a file, bench/serial.py would shadow pyserial)
+A run of `--points` BPs with random decisions (seed) finds the states; from the first BP of
+each state, both decisions are rolled out `--repeats` times with the world's and the
+firmware's noise generators re-seeded (1000 + k, 2000 + k), the world restored in between.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import time
+from collections import Counter
+
+import numpy as np
+
+from controller.cli.efsm import sim_truth
+from controller.efsm.agent import BranchingTimeout
+from controller.efsm.heldout import held_out_run
+from controller.efsm.symbols import SymbolScheme
+from controller.efsm.truth import Saved
+from drivers.sim import SimRobot
+
+
+async def main(arena: str, seed: int, points: int, repeats: int) -> None:
+    t0 = time.perf_counter()
+    scheme = SymbolScheme()
+    truth = sim_truth(arena, seed)
+    robot = truth.sim
+    assert isinstance(robot, SimRobot)
+    async with truth.agent:
+        held = await held_out_run(truth, points, seed, f"sim:{arena}")
+        first: dict[str | None, Saved] = {}
+        for p, saved in zip(held.data.points, held.saved, strict=True):
+            first.setdefault(p.state, saved)
+        same_symbol = same_state = pairs = 0
+        for state, saved in sorted(first.items(), key=lambda kv: str(kv[0])):
+            for a in (0, 1):
+                outs = []
+                for k in range(repeats):
+                    truth.load(saved)
+                    robot.world.rng.bit_generator.state = \
+                        np.random.default_rng(1000 + k).bit_generator.state
+                    robot.firmware.rng.bit_generator.state = \
+                        np.random.default_rng(2000 + k).bit_generator.state
+                    try:
+                        ev = await truth.agent.next_bp(a)
+                    except BranchingTimeout:
+                        outs.append(("timeout", "-", 1.0))
+                        continue
+                    outs.append((truth.label(ev)[0], scheme.symbol(ev.s), round(ev.d, 3)))
+                truth.load(saved)
+                states, symbols = Counter(o[0] for o in outs), Counter(o[1] for o in outs)
+                pairs += 1
+                same_symbol += len(symbols) == 1
+                same_state += len(states) == 1
+                print(f"{state:>6} {a} → {dict(states)} {dict(symbols)} d {[o[2] for o in outs]}")
+    print(f"{arena}, seed {seed}, {points} BPs: {len(first)} states; same next symbol "
+          f"{same_symbol}/{pairs}, same next state {same_state}/{pairs} "
+          f"({repeats} noise seeds each; {time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--arena", default="efsm")
+    ap.add_argument("--seed", type=int, default=101)
+    ap.add_argument("--points", type=int, default=40)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    asyncio.run(main(args.arena, args.seed, args.points, args.repeats))
