@@ -11,7 +11,6 @@ import typer
 from controller.cli.app import app
 from protocol.robot_model import RobotModel, RobotModelError, load_robot_model
 from sim_backend.arena import SHIPPED_ARENAS, Arena, ArenaError, load_arena
-from sim_backend.plot import draw_arena, save_frame
 from sim_backend.world import World
 
 arena_app = typer.Typer(help="Shipped and user arenas: draw them, render camera frames.",
@@ -45,6 +44,8 @@ def show(
 ) -> None:
     """Draw an arena (walls, objects, lamps, start pose) as a PNG."""
     arena, model = _load(name, robot)
+    from sim_backend.plot import draw_arena  # matplotlib: only for the commands that draw
+
     draw_arena(arena, out, model)
     typer.echo(f"wrote {out}")
 
@@ -66,5 +67,7 @@ def frame(
     sx, sy, st = world.pose
     world.set_pose(sx if x is None else x, sy if y is None else y,
                    st if theta_deg is None else math.radians(theta_deg))
+    from sim_backend.plot import save_frame
+
     save_frame(world.camera(), out, scale)
     typer.echo(f"wrote {out}")

@@ -21,25 +21,18 @@ import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
 
 from controller.cli.app import app
-from controller.cli.efsm import robot_agent, sim_truth
-from controller.efsm.agent import BranchingAgent
-from controller.efsm.dataset import save_dataset, write_text_atomic
-from controller.efsm.execute import execute
-from controller.efsm.explore import dataset_meta, explore, random_decider
-from controller.efsm.figures import draw_graph, draw_path, draw_tree
-from controller.efsm.heldout import sim_evaluation
-from controller.efsm.lookup import LookupTable
-from controller.efsm.modelfile import save_model
-from controller.efsm.preprocess import drop_reobservations
-from controller.efsm.quality import optimal, planning_quality
-from controller.efsm.symbols import SymbolScheme, parse_goal
-from controller.efsm.train import TrainConfig, make_model, train
+
+# controller.efsm loads torch: its modules are imported inside the commands that use them,
+# so that every other `khepera` command starts (and exits) without it.
+if TYPE_CHECKING:
+    from controller.efsm.agent import BranchingAgent
+    from controller.efsm.symbols import SymbolScheme
 
 ARENA = "efsm"
 
@@ -54,6 +47,7 @@ def demo(
                           "through `khepera sim` and the serial driver")] = False,
 ) -> None:
     """Explore, train, evaluate, plan and execute on the simulated efsm arena."""
+    from controller.efsm.dataset import write_text_atomic
     size = dict(bps=30, iters=800, test=25, starts=5, horizon=4) if quick else \
         dict(bps=101, iters=5000, test=60, starts=20, horizon=5)
     t0 = time.perf_counter()
@@ -70,6 +64,17 @@ def _step(text: str) -> None:
 
 async def _demo(out: Path, seed: int, goal_text: str, size: dict[str, int],
                 via_serial: bool) -> dict[str, Any]:
+    from controller.cli.efsm import robot_agent, sim_truth
+    from controller.efsm.dataset import save_dataset, write_text_atomic
+    from controller.efsm.explore import dataset_meta, explore, random_decider
+    from controller.efsm.figures import draw_graph, draw_tree
+    from controller.efsm.heldout import sim_evaluation
+    from controller.efsm.lookup import LookupTable
+    from controller.efsm.modelfile import save_model
+    from controller.efsm.preprocess import drop_reobservations
+    from controller.efsm.quality import planning_quality
+    from controller.efsm.symbols import SymbolScheme
+    from controller.efsm.train import TrainConfig, make_model, train
     from sim_backend.arena import load_arena
 
     arena = load_arena(ARENA)
@@ -133,6 +138,10 @@ async def _demo(out: Path, seed: int, goal_text: str, size: dict[str, int],
 
 async def _execute_once(held: Any, graph: Any, model: Any, scheme: SymbolScheme,
                         goal_text: str, horizon: int, png: Path, arena: Any) -> dict[str, Any]:
+    from controller.efsm.execute import execute
+    from controller.efsm.figures import draw_path
+    from controller.efsm.quality import optimal
+    from controller.efsm.symbols import parse_goal
     goal = parse_goal(goal_text, scheme)
     t = 3
     held.truth.load(held.saved[t])

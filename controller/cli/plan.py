@@ -10,26 +10,29 @@ from __future__ import annotations
 import asyncio
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
 
 from controller.cli.app import app
-from controller.cli.efsm import robot_agent, sim_truth
-from controller.efsm.agent import BranchingAgent
-from controller.efsm.execute import describe, execute
-from controller.efsm.forecaster import Forecaster
-from controller.efsm.modelfile import ModelFileError, load_model
-from controller.efsm.quality import optimal
-from controller.efsm.symbols import SymbolScheme, parse_goal
-from controller.efsm.truth import SimGroundTruth
-from controller.planner import plan_pruned
+
+# controller.efsm loads torch: its modules are imported inside the commands that use them,
+# so that every other `khepera` command starts (and exits) without it.
+if TYPE_CHECKING:
+    from controller.efsm.agent import BranchingAgent
+    from controller.efsm.forecaster import Forecaster
+    from controller.efsm.symbols import SymbolScheme
+    from controller.efsm.truth import SimGroundTruth
 
 
 async def plan_run(model: Forecaster, scheme: SymbolScheme, agent: BranchingAgent,
                    truth: SimGroundTruth | None, goal_text: str, horizon: int, budget: int,
                    warmup: int, seed: int, run: bool) -> dict[str, Any]:
+    from controller.efsm.execute import describe, execute
+    from controller.efsm.quality import optimal
+    from controller.efsm.symbols import parse_goal
+    from controller.planner import plan_pruned
     goal = parse_goal(goal_text, scheme)
     rng = np.random.default_rng(seed)
     rows: list[list[float]] = []
@@ -73,6 +76,9 @@ def plan_cmd(
     as_json: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Find the least costly motor program to the goal; --execute drives it."""
+    from controller.cli.efsm import robot_agent, sim_truth
+    from controller.efsm.modelfile import ModelFileError, load_model
+    from controller.efsm.symbols import SymbolScheme, parse_goal
     try:
         model, data, _ = load_model(model_path)
         scheme = SymbolScheme.from_meta(data.meta)
