@@ -7,6 +7,7 @@ encoder pulses, proximity and ambient readings 0..1023. `Robot.model` converts t
 from __future__ import annotations
 
 import asyncio
+import math
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -81,6 +82,28 @@ class WallClock:
     async def sleep_until(self, deadline: float) -> None:
         delay = deadline - time.monotonic()
         await asyncio.sleep(max(0.0, delay))
+
+
+class ScaledClock:
+    """Robot time running `speed` times faster than wall time: the partner of `khepera sim
+    --speed`, whose world advances `speed` simulated seconds per wall second.
+
+    `now()` is simulated seconds since this clock was created (only differences matter to the
+    control loop, so the emulator's own origin need not match); `sleep_until` waits the wall
+    time that corresponds to the remaining simulated time.
+    """
+
+    def __init__(self, speed: float = 1.0) -> None:
+        if not math.isfinite(speed) or speed <= 0:
+            raise ValueError(f"clock speed factor must be a positive number, got {speed}")
+        self.speed = speed
+        self._origin = time.monotonic()
+
+    def now(self) -> float:
+        return (time.monotonic() - self._origin) * self.speed
+
+    async def sleep_until(self, deadline: float) -> None:
+        await asyncio.sleep(max(0.0, (deadline - self.now()) / self.speed))
 
 
 class Robot(ABC):

@@ -36,6 +36,7 @@ import serial
 import serial_asyncio_fast
 
 from drivers.base import (
+    Clock,
     MotionStatus,
     Robot,
     RobotDisconnected,
@@ -131,14 +132,16 @@ class SerialRobot(Robot):
 
     def __init__(self, url: str, model: RobotModel | str = "khepera2", baud: int = 38400,
                  timeout: float = 0.2, retries: int = 2,
-                 forms: ErrorForms = DEFAULT_ERROR_FORMS, stopbits: int = 2) -> None:
+                 forms: ErrorForms = DEFAULT_ERROR_FORMS, stopbits: int = 2,
+                 clock: Clock | None = None) -> None:
         if timeout <= 0:
             raise ValueError(f"timeout must be positive, got {timeout}")
         if retries < 0:
             raise ValueError(f"retries must be >= 0, got {retries}")
         self.url = url
         self.model = model if isinstance(model, RobotModel) else load_robot_model(model)
-        self.clock = WallClock()
+        #: The control loop's time; `ScaledClock(s)` against `khepera sim --speed s`.
+        self.clock: Clock = clock if clock is not None else WallClock()
         self.baud = baud
         self.timeout = timeout
         self.retries = retries

@@ -82,11 +82,12 @@ class CameraRenderer:
         # r >= ceil(e − ½); the edges are e = H/2 ∓ f·height/z (products kept in this order
         # so the edges are the same floats as a per-pixel test would compute).
         self._half = h / 2.0
-        self._wall_edges = np.array([[-(self.focal * self.wall_top)],
-                                     [self.focal * self.mount]])  # (2, 1): top, floor
-        # (2, objects): each object's top edge and the floor edge, as for the walls
-        self._object_edges = np.stack([-(self.focal * self.object_top),
-                                       np.full(len(self.object_top), self.focal * self.mount)])
+        # edges[0] = the wall's top and floor edges, edges[1] = the object's, per column, times
+        # 1/z; the object's top row is filled in per frame (index −1, no object: the pad entry)
+        self._edges = np.empty((2, 2, w))
+        self._edges[0, 0] = -(self.focal * self.wall_top)
+        self._edges[:, 1] = self.focal * self.mount
+        self._object_top_edge = np.append(-(self.focal * self.object_top), 0.0)
         self._wall_table, self._span_table = _column_tables(w, h)
         self._columns = np.arange(w, dtype=np.uint16)[:, None]
         # Noise comes from a bank drawn once from the seed (Gaussian, cut at ±4σ); each frame
@@ -108,7 +109,8 @@ class CameraRenderer:
         self.palette[BACKGROUND * w:(BACKGROUND + 1) * w, :3] = rgb[0]
         self.palette[FLOOR * w:(FLOOR + 1) * w, :3] = rgb[1]
         self.palette32 = self.palette.view(np.uint32).reshape(-1)
-        self.object_colours32 = self._packed(self._palette_colours(geometry.object_colour))
+        self.object_colours32 = self._packed(self._palette_colours(
+            np.concatenate([geometry.object_colour, [[0.0, 0.0, 0.0]]])))  # pad entry: −1
         # walls are shaded 0.7..1.0 by the angle of incidence, in SHADES levels
         levels = 0.7 + 0.3 * np.linspace(0.0, 1.0, SHADES)
         wall_rgb = np.array(arena.wall_colour, dtype=np.float64)
@@ -127,30 +129,31 @@ class CameraRenderer:
         packed: npt.NDArray[np.uint32] = out.view(np.uint32).reshape(-1)
         return packed
 
-    def _starts(self, edges: FloatArray) -> npt.NDArray[np.intp]:
-        """First row at or below each edge (row coordinates), within 0..H."""
-        rows = np.ceil(edges - 0.5)
-        out: npt.NDArray[np.intp] = np.minimum(np.maximum(rows, 0.0), self.height).astype(
-            np.intp)
-        return out
-
     def render(self, hits: RayHits, rng: np.random.Generator) -> Frame:
-        w, h1, half = self.width, self.height + 1, self._half
-        inv_z = 1.0 / np.maximum(hits.wall_t * self.cos_col, 1e-6)
-        top, floor = self._starts(half + self._wall_edges * inv_z)
-        labels = self._wall_table.take(top * h1 + floor, axis=0)  # (W, H)
+        w, h1 = self.width, self.height + 1
         front = hits.hits_object
-        if front.any():
+        # walls, and objects if one is in front anywhere, in one pass: rows[i] = (first row at
+        # or below the top edge, first at or below the floor edge) for i = wall, object
+        n = 2 if np.count_nonzero(front) else 1
+        edges = self._edges[:n]
+        if n == 2:
             idx = hits.object_index
-            inv_zo = 1.0 / np.maximum(hits.object_t * self.cos_col, 1e-6)
-            start, end = self._starts(half + self._object_edges[:, idx] * inv_zo)
-            spans = self._span_table.take(np.where(front, start * h1 + end, 0), axis=0)
-            np.maximum(labels, spans, out=labels)
+            edges[1, 0] = self._object_top_edge[idx]
             self.palette32[OBJECT * w:(OBJECT + 1) * w] = self.object_colours32[idx]
+        inv_z = 1.0 / np.maximum(hits.depth[:n] * self.cos_col, 1e-6)  # (n, W)
+        rows = np.ceil((self._half + edges * inv_z[:, None, :]) - 0.5)
+        rows = np.minimum(np.maximum(rows, 0.0), self.height).astype(np.intp)
+        starts = rows[:, 0] * h1 + rows[:, 1]  # (n, W): rows of the column tables
+        labels = self._wall_table.take(starts[0], axis=0)  # (W, H)
+        if n == 2:
+            starts[1] *= front  # no object in front: the empty span
+            np.maximum(labels, self._span_table.take(starts[1], axis=0), out=labels)
         shade = (hits.wall_incidence * (SHADES - 1)).astype(np.intp)
         self.palette32[WALL * w:(WALL + 1) * w] = self.wall_shades32[shade]
         labels += self._columns
-        rgba = self.palette32.take(labels.T).view(np.uint8).reshape(self.height, w, 4)
+        # gather column-major (contiguous indices gather faster), then OpenCV transposes
+        columns = self.palette32.take(labels).view(np.int32)  # (W, H)
+        rgba = cv2.transpose(columns).view(np.uint8).reshape(self.height, w, 4)
         frame: Frame = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
         if self.noise is not None:
             offset = int(rng.integers(0, NOISE_BANK))

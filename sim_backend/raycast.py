@@ -29,35 +29,56 @@ IntArray = npt.NDArray[np.intp]
 
 N_FEATURES = 7  # dx, dy, ox, oy, 1, L = ox·dy − oy·dx, P = ox·dx + oy·dy
 N_POSE = 7  # 1, c, s, X = c·x + s·y, Y = −s·x + c·y, x, y  (c, s = cos θ, sin θ)
+# OpenBLAS spreads a product over threads above a size (here from about 350 items × 128 rays),
+# which on a shared 2-core machine costs 5-10× the CPU time; products of at most this many
+# item rows stay on one thread.
+PRODUCT_ROWS = 512
 
 
 class RayHits(NamedTuple):
     """Nearest wall and nearest object along each ray (inf and -1 where nothing is hit).
 
+    `depth` and `index` hold the wall (row 0) and the object (row 1) of each ray side by side,
+    so that the consumers (the camera's row edges, the IR curve) treat both in one operation.
     `wall_incidence` is |cos| of the angle between the ray and the nearest wall's normal (1
     square on, 0 grazing or where no wall is hit). A named tuple: it is built every step."""
 
-    wall_t: FloatArray
-    wall_index: IntArray
-    object_t: FloatArray
-    object_index: IntArray
+    depth: FloatArray  # (2, R): distance to the nearest wall, to the nearest object
+    index: IntArray  # (2, R): arena index of that wall, of that object
     hits_object: npt.NDArray[np.bool_]  # the object is nearer than the wall
     wall_incidence: FloatArray
 
     @classmethod
     def of(cls, wall_t: FloatArray, wall_index: IntArray, object_t: FloatArray,
            object_index: IntArray, wall_incidence: FloatArray) -> RayHits:
-        return cls(wall_t, wall_index, object_t, object_index, object_t < wall_t,
-                   wall_incidence)
+        return cls(np.stack([wall_t, object_t]), np.stack([wall_index, object_index]),
+                   object_t < wall_t, wall_incidence)
 
     def part(self, sl: slice) -> RayHits:
-        return RayHits(self.wall_t[sl], self.wall_index[sl], self.object_t[sl],
-                       self.object_index[sl], self.hits_object[sl], self.wall_incidence[sl])
+        return RayHits(self.depth[:, sl], self.index[:, sl], self.hits_object[sl],
+                       self.wall_incidence[sl])
+
+    @property
+    def wall_t(self) -> FloatArray:
+        return self.depth[0]
+
+    @property
+    def object_t(self) -> FloatArray:
+        return self.depth[1]
+
+    @property
+    def wall_index(self) -> IntArray:
+        return self.index[0]
+
+    @property
+    def object_index(self) -> IntArray:
+        return self.index[1]
 
     @property
     def t(self) -> FloatArray:
         """Distance to the first thing hit, wall or object."""
-        return np.minimum(self.wall_t, self.object_t)
+        out: FloatArray = self.depth.min(0)
+        return out
 
 
 def ray_features(ox: FloatArray, oy: FloatArray, dx: FloatArray, dy: FloatArray) -> FloatArray:
@@ -96,22 +117,26 @@ class Geometry:
         #: reflectivity by `hit_index` (walls, then objects, then 0 for "nothing": index -1)
         self.hit_reflectivity = np.concatenate(
             [self.wall_reflectivity, self.object_reflectivity, [0.0]])
+        #: rows per item block: one zero row, then the walls or the objects, padded with zero
+        #: rows to the same length so that walls and objects go through one argmin and one min
+        self.block = max(self.n_walls, self.n_objects) + 1
         self._basis = self._item_basis()
-        self._circle_r2 = np.concatenate([[-1.0], self.circ_r2])[:, None]  # the zero row misses
+        r2 = np.full(self.block, -1.0)  # the zero and padding rows miss
+        r2[1:self.n_objects + 1] = self.circ_r2
+        self._circle_r2 = r2[:, None]
         self._identity = _pose_terms(0.0, 0.0, 0.0)
 
     def _item_basis(self) -> FloatArray:
         """B of shape (N_POSE, M · N_FEATURES): item rows = (pose terms @ B).reshape(M, F).
 
-        Rows, in blocks of nw + 1 per wall quantity and no + 1 per object quantity: den, nt,
-        ns' (the segment test's denominator and the numerators of t and of s − ½), the
-        incidence cosine, then b and perp (distance along the ray to the closest approach of a
-        circle, and the miss distance there). Each block starts with a zero row, an item that no
-        ray hits, so that `argmin` lands on it (index 0, hence −1 after the shift) exactly when
-        a ray hits nothing. Everything is in the body frame: p ↦ R(−θ)(p − (x, y))."""
-        nw, no = self.n_walls, self.n_objects
-        w1, o1 = nw + 1, no + 1
-        basis = np.zeros((N_POSE, 4 * w1 + 2 * o1, N_FEATURES))
+        Rows, in six blocks of `block` rows: den, nt, ns' (the segment test's denominator and
+        the numerators of t and of s − ½), the incidence cosine, then b and perp (distance
+        along the ray to the closest approach of a circle, and the miss distance there). Each
+        block starts with a zero row, an item that no ray hits, so that `argmin` lands on it
+        (index 0, hence −1 after the shift) exactly when a ray hits nothing; zero rows pad the
+        shorter of walls and objects. Everything is in the body frame: p ↦ R(−θ)(p − (x, y))."""
+        nw, no, blk = self.n_walls, self.n_objects, self.block
+        basis = np.zeros((N_POSE, 6 * blk, N_FEATURES))
         one, c, s, big_x, big_y, px, py = range(N_POSE)
 
         def vec(vx: FloatArray, vy: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -134,15 +159,15 @@ class Geometry:
         k = np.zeros((N_POSE, nw))  # cross(a − pose, e), rotation invariant
         k[one] = self.seg_a[:, 0] * self.seg_e[:, 1] - self.seg_a[:, 1] * self.seg_e[:, 0]
         k[px], k[py] = -self.seg_e[:, 1], self.seg_e[:, 0]
-        den, nt, ns, inc = (slice(i * w1 + 1, (i + 1) * w1) for i in range(4))
+        den, nt, ns, inc = (slice(i * blk + 1, i * blk + 1 + nw) for i in range(4))
         basis[:, den, dx], basis[:, den, dy] = ey, -ex  # d × e'
         basis[:, nt, unit], basis[:, nt, ox], basis[:, nt, oy] = k, -ey, ex  # (a'−o) × e'
         basis[:, ns, dy], basis[:, ns, dx], basis[:, ns, lf] = ax, -ay, minus_one  # (a'−o) × d
         basis[:, ns] -= 0.5 * basis[:, den]
         basis[:, inc, dx], basis[:, inc, dy] = nx, ny
         cx, cy = point(self.circ_c[:, 0], self.circ_c[:, 1])
-        b = slice(4 * w1 + 1, 4 * w1 + o1)
-        perp = slice(4 * w1 + o1 + 1, 4 * w1 + 2 * o1)
+        b = slice(4 * blk + 1, 4 * blk + 1 + no)
+        perp = slice(5 * blk + 1, 5 * blk + 1 + no)
         basis[:, b, dx], basis[:, b, dy], basis[:, b, pf] = cx, cy, minus_one  # (c'−o)·d
         basis[:, perp, dy], basis[:, perp, dx], basis[:, perp, lf] = cx, -cy, minus_one
         return basis.reshape(N_POSE, -1)
@@ -154,29 +179,44 @@ class Geometry:
 
     def cast(self, ox: FloatArray, oy: FloatArray, dx: FloatArray, dy: FloatArray) -> RayHits:
         """Rays in the world frame from (ox, oy) along unit (dx, dy); all arguments shape (R,)."""
-        features = ray_features(ox, oy, dx, dy)
-        return self.hits(self.items_at(self._identity) @ features.T, np.arange(len(ox)))
+        features = np.ascontiguousarray(ray_features(ox, oy, dx, dy).T)
+        return self.hits(product(self.items_at(self._identity), features), np.arange(len(ox)))
 
     def hits(self, y: FloatArray, ar: IntArray) -> RayHits:
-        """Nearest hits from the (M, R) products of item rows and ray feature columns."""
-        w1 = self.n_walls + 1
+        """Nearest hits from the (6·block, R) products of item rows and ray feature columns."""
+        k = self.block
+        # candidates[0] = t of each wall, [1] = t of each object, inf where missed: walls and
+        # objects then share one `where`, one `argmin` and one `min`
+        value = np.empty((2, k, len(ar)))
+        ok = np.empty((2, k, len(ar)), dtype=bool)
         with np.errstate(divide="ignore", invalid="ignore"):
             # |s − ½| <= ½ is 0 <= s <= 1, and NaN and ±inf
             # (parallel rays, the zero rows) compare false
-            den = y[:w1]
-            t = y[w1:2 * w1] / den
-            t = np.where((t >= 0.0) & (np.abs(y[2 * w1:3 * w1] / den) <= 0.5), t, np.inf)
-            wall = t.argmin(0)
-            wall_t = t[wall, ar]
-            incidence = np.abs(y[3 * w1:4 * w1][wall, ar])
-            o1 = (y.shape[0] - 4 * w1) // 2
-            b, perp = y[4 * w1:4 * w1 + o1], y[4 * w1 + o1:]
+            den = y[:k]
+            np.greater_equal(np.divide(y[k:2 * k], den, out=value[0]), 0.0, out=ok[0])
+            ok[0] &= np.abs(y[2 * k:3 * k] / den) <= 0.5
+            b, perp = y[4 * k:5 * k], y[5 * k:]
             root = np.sqrt(self._circle_r2 - perp * perp)  # NaN where the ray misses
             # entry point, or 0 when the ray starts inside (its exit is still ahead)
-            tc = np.where(b + root >= 0.0, np.maximum(b - root, 0.0), np.inf)
-            obj = tc.argmin(0)
-            object_t = tc[obj, ar]
-        return RayHits.of(wall_t, wall - 1, object_t, obj - 1, incidence)
+            np.greater_equal(b + root, 0.0, out=ok[1])
+            np.maximum(np.subtract(b, root, out=value[1]), 0.0, out=value[1])
+            candidates = np.where(ok, value, np.inf)
+        nearest = candidates.argmin(1)  # (2, R)
+        incidence = np.abs(y[3 * k:4 * k][nearest[0], ar])
+        depth: FloatArray = candidates.min(1)
+        return RayHits(depth, nearest - 1, depth[1] < depth[0], incidence)
+
+
+def product(items: FloatArray, features: FloatArray) -> FloatArray:
+    """items (M, F) @ features (F, R), single-threaded (in blocks of `PRODUCT_ROWS` rows)."""
+    if items.shape[0] <= PRODUCT_ROWS:
+        small: FloatArray = items @ features
+        return small
+    out = np.empty((items.shape[0], features.shape[1]))
+    for i in range(0, items.shape[0], PRODUCT_ROWS):
+        np.matmul(items[i:i + PRODUCT_ROWS], features, out=out[i:i + PRODUCT_ROWS])
+    return out
+
 
 class FanCaster:
     """Casts a fixed set of rays given in the body frame, for a robot at any pose."""
@@ -189,4 +229,4 @@ class FanCaster:
 
     def __call__(self, x: float, y: float, theta: float) -> RayHits:
         geo = self.geometry
-        return geo.hits(geo.items_at(_pose_terms(x, y, theta)) @ self.features, self.ar)
+        return geo.hits(product(geo.items_at(_pose_terms(x, y, theta)), self.features), self.ar)

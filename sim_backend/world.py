@@ -143,7 +143,13 @@ class World:
         # square to the sensor reads the table value whatever the fan's spread.
         self._ir_axial = np.tile(np.cos(np.radians(offsets)), 8)
         self._ir_mean = np.kron(np.eye(8), np.full(m.ir.rays, 1.0 / m.ir.rays))  # (8, 8·rays)
+        # One reflectivity for every wall and object (the common case) is folded into the
+        # mean, sparing a step the per-ray lookup of what each ray hit.
+        surfaces = self.geometry.hit_reflectivity[:-1]
+        self._ir_mean_uniform = (self._ir_mean * surfaces[0] if len(surfaces)
+                                 and np.all(surfaces == surfaces[0]) else None)
         self._dark = np.full(8, float(m.ambient.dark))
+        self._reading_range = np.array([0.0, float(READING_MAX)])
         self._sensor_x = np.array([p[0] for p in poses])
         self._sensor_y = np.array([p[1] for p in poses])
         self._sensor_facing = np.radians([p[2] for p in poses])
@@ -167,7 +173,8 @@ class World:
         self._hits: RayHits | None = None
         # per colour-range ray: is the object it would hit red (index −1, nothing: False)
         self._red_by_index = np.append(self.geometry.object_red, False)
-        self._cr_groups = np.kron(np.eye(cr.groups), np.ones(cr.rays // cr.groups))
+        # the sum over each group of adjacent rays, times the formula's scale
+        self._cr_groups = np.kron(np.eye(cr.groups), np.full(cr.rays // cr.groups, cr.scale))
         xmin, ymin, xmax, ymax = arena.bounds()
         self.pymunk_caster = PymunkCaster(lambda: self.space,
                                           2.0 * math.hypot(xmax - xmin, ymax - ymin),
@@ -296,8 +303,11 @@ class World:
     def ir_noise_free(self) -> FloatArray:
         """The 8 proximity readings before noise and rounding (for calibration and tests)."""
         hits, part = self._cast(), self._ir_part
-        t = np.minimum(hits.wall_t[part], hits.object_t[part])
+        t = hits.depth[:, part].min(0)
         d = (t - self._ir_back) * self._ir_axial  # < 0 reads as 0: the curve's left end
+        if self._ir_mean_uniform is not None:
+            uniform: FloatArray = self._ir_mean_uniform @ self.ir_curve(d)
+            return uniform
         hit = np.where(hits.hits_object[part], hits.object_index[part] + self.geometry.n_walls,
                        hits.wall_index[part])
         per_ray = self.ir_curve(d) * self.geometry.hit_reflectivity[hit]
@@ -322,15 +332,17 @@ class World:
     def _noisy_reading(self, value: FloatArray, sigma: float) -> npt.NDArray[np.int64]:
         if sigma > 0:
             value = value + sigma * self.rng.standard_normal(value.shape[0])
-        # minimum/maximum rather than np.clip, whose wrapper costs more than the 8 values
-        return np.minimum(np.maximum(np.rint(value), 0.0), READING_MAX).astype(np.int64)
+        # interp through (0, 0) and (max, max) clamps to 0..max exactly (x ↦ 1.0 · x in
+        # between), in one call where np.clip's wrapper or minimum(maximum()) take two
+        return np.interp(value, self._reading_range, self._reading_range).round().astype(
+            np.int64)
 
     def colour_range(self) -> FloatArray:
         """`colour_range_values` of the colour rays, with the per-arena lookups precomputed."""
         hits, part = self._cast(), self._colour_part
         red = self._red_by_index[hits.object_index[part]] & hits.hits_object[part]
         inv = red / np.maximum(hits.object_t[part], 1e-9)  # a red hit is the nearest thing
-        out: FloatArray = self.model.colour_range.scale * (self._cr_groups @ inv)
+        out: FloatArray = self._cr_groups @ inv
         return out
 
     def camera(self) -> Frame:

@@ -3,9 +3,12 @@
 Explore the `efsm` arena with random decisions, train the network, evaluate it against the
 simulator's ground truth (with baselines, situatedness, robustness), measure planning quality
 (network and lookup table, from many start BPs to every goal), then plan to the goal from a
-held-out BP and execute it, drawing the path. `--via-serial` explores and executes the final
-plan through `khepera sim` and the serial driver; ground truth needs the in-process simulator
-(snapshots), so evaluation and planning quality stay in process. The RL figures are not
+held-out BP and execute it, drawing the path. `--via-serial` explores through `khepera sim
+--speed S` (a subprocess), `SerialRobot` on its pty and `OpenCVCamera` on its MJPEG stream;
+ground truth needs the in-process simulator (snapshots), so evaluation, planning quality and the
+executed plan stay in process. The emulator runs the world at S × real time and the robot's
+`ScaledClock(S)` makes the loop's 50 ms period 50 ms of simulated time, so the serial run sees
+the same dynamics as the in-process one, S times faster than real time. The RL figures are not
 included: `controller.rl.figures.write_figures` needs a trained RL comparison, minutes of
 training beyond this budget.
 """
@@ -33,8 +36,13 @@ from controller.cli.app import app
 if TYPE_CHECKING:
     from controller.efsm.agent import BranchingAgent
     from controller.efsm.symbols import SymbolScheme
+    from controller.loop import LoopSummary, StepRecord
 
 ARENA = "efsm"
+#: Simulated seconds per wall second of `--via-serial`, chosen by measurement (bench/RESULTS.md):
+#: at 8 the first 20 BPs of seed 0 match the in-process run symbol for symbol (|Δd| ≤ 0.01) with
+#: 6 of 8,726 deadlines missed; at 16 the sequence diverges by BP 8 and frames lag 6 periods.
+SERIAL_SPEED = 8.0
 
 
 @app.command("demo")
@@ -45,13 +53,15 @@ def demo(
     quick: Annotated[bool, typer.Option("--quick", help="small budget (tests)")] = False,
     via_serial: Annotated[bool, typer.Option("--via-serial", help="explore and execute "
                           "through `khepera sim` and the serial driver")] = False,
+    speed: Annotated[float, typer.Option(min=0.1, max=100.0, help="with --via-serial: "
+                     "simulated seconds per wall second")] = SERIAL_SPEED,
 ) -> None:
     """Explore, train, evaluate, plan and execute on the simulated efsm arena."""
-    from controller.efsm.dataset import write_text_atomic
+    from controller.files import write_text_atomic
     size = dict(bps=30, iters=800, test=25, starts=5, horizon=4) if quick else \
         dict(bps=101, iters=5000, test=60, starts=20, horizon=5)
     t0 = time.perf_counter()
-    numbers = asyncio.run(_demo(out, seed, goal, size, via_serial))
+    numbers = asyncio.run(_demo(out, seed, goal, size, speed if via_serial else None))
     numbers["seconds"] = round(time.perf_counter() - t0, 1)
     write_text_atomic(out / "summary.json", json.dumps(numbers, indent=1))
     typer.echo(json.dumps({k: v for k, v in numbers.items() if k != "files"}, indent=1))
@@ -63,9 +73,9 @@ def _step(text: str) -> None:
 
 
 async def _demo(out: Path, seed: int, goal_text: str, size: dict[str, int],
-                via_serial: bool) -> dict[str, Any]:
-    from controller.cli.efsm import robot_agent, sim_truth
-    from controller.efsm.dataset import save_dataset, write_text_atomic
+                serial_speed: float | None) -> dict[str, Any]:
+    from controller.cli.efsm import sim_truth
+    from controller.efsm.dataset import save_dataset
     from controller.efsm.explore import dataset_meta, explore, random_decider
     from controller.efsm.figures import draw_graph, draw_tree
     from controller.efsm.heldout import sim_evaluation
@@ -75,17 +85,25 @@ async def _demo(out: Path, seed: int, goal_text: str, size: dict[str, int],
     from controller.efsm.quality import planning_quality
     from controller.efsm.symbols import SymbolScheme
     from controller.efsm.train import TrainConfig, make_model, train
+    from controller.files import write_text_atomic
     from sim_backend.arena import load_arena
 
     arena = load_arena(ARENA)
     out.mkdir(parents=True, exist_ok=True)
     _step(f"exploring {ARENA}: {size['bps']} branching points")
-    with _serial(seed) if via_serial else _nothing() as link:
-        agent = robot_agent(*link) if link else sim_truth(ARENA, seed).agent
+    t_explore = time.perf_counter()
+    with _serial(seed, serial_speed) if serial_speed else _nothing() as link:
+        agent = _serial_agent(*link, serial_speed) if link and serial_speed else \
+            sim_truth(ARENA, seed).agent
+        steps = _StepCount()
+        agent.observers = [steps]
         async with agent:
             data = await explore(agent, size["bps"], random_decider(np.random.default_rng(seed)),
                                  dataset_meta(agent, "serial" if link else f"sim:{ARENA}",
                                               seed), out=out / "dataset.json", progress=True)
+        agent.observers = []
+    exploration = {"seconds": round(time.perf_counter() - t_explore, 1), **steps.as_dict(),
+                   "speed": serial_speed}
     clean, pre = drop_reobservations(data)
     save_dataset(clean, out / "dataset_clean.json")
     _step(f"training ({size['iters']} iterations)")
@@ -133,7 +151,8 @@ async def _demo(out: Path, seed: int, goal_text: str, size: dict[str, int],
                              "cases": v["cases"]} for k, v in quality.items()},
             "plan": {k: demo_run[k] for k in ("program", "goal_reached", "distance",
                                                "optimal_distance")},
-            "via_serial": via_serial, "files": files}
+            "exploration": exploration, "via_serial": serial_speed is not None,
+            "files": files}
 
 
 async def _execute_once(held: Any, graph: Any, model: Any, scheme: SymbolScheme,
@@ -174,20 +193,51 @@ class _PoseTrail:
         return None
 
 
+class _StepCount:
+    """How well the control loop kept time: steps, missed deadlines, frames seen twice."""
+
+    def __init__(self) -> None:
+        self.steps = self.missed = self.repeated_frames = 0
+        self._frame: object = None
+
+    def on_step(self, record: StepRecord) -> None:
+        self.steps += 1
+        # A camera that keeps up hands each frame to at most two consecutive steps.
+        if record.obs.frame is not None and record.obs.frame is self._frame:
+            self.repeated_frames += 1
+        self._frame = record.obs.frame
+
+    def on_end(self, summary: LoopSummary) -> None:
+        self.missed += summary.missed_deadlines
+
+    def as_dict(self) -> dict[str, int]:
+        return {"control_steps": self.steps, "missed_deadlines": self.missed,
+                "repeated_frames": self.repeated_frames}
+
+
+def _serial_agent(port: str, camera: str, speed: float) -> BranchingAgent:
+    from controller.efsm.agent import BranchingAgent
+    from drivers.base import ScaledClock
+    from drivers.camera import OpenCVCamera
+    from drivers.serial import SerialRobot
+
+    return BranchingAgent(SerialRobot(port, clock=ScaledClock(speed)), OpenCVCamera(camera))
+
+
 @contextlib.contextmanager
 def _nothing() -> Iterator[tuple[str, str] | None]:
     yield None
 
 
 @contextlib.contextmanager
-def _serial(seed: int) -> Iterator[tuple[str, str] | None]:
-    """`khepera sim --arena efsm --lockstep` in a subprocess: (pty link, camera URL)."""
+def _serial(seed: int, speed: float) -> Iterator[tuple[str, str] | None]:
+    """`khepera sim --arena efsm --speed SPEED` in a subprocess: (pty link, camera URL)."""
     with tempfile.TemporaryDirectory() as tmp:
         link = Path(tmp) / "khepera0"
         log = Path(tmp) / "sim.log"
         with log.open("wb") as f:
             proc = subprocess.Popen([sys.executable, "-m", "controller.cli", "sim", "--arena",
-                                     ARENA, "--link", str(link), "--lockstep", "--seed",
+                                     ARENA, "--link", str(link), "--speed", f"{speed:g}", "--seed",
                                      str(seed), "--camera", "127.0.0.1:0"], stdout=f,
                                     stderr=subprocess.STDOUT)
         try:

@@ -190,7 +190,7 @@ def evaluate_cmd(
 
 
 def _emit(report: dict[str, Any], as_json: bool, out: Path | None) -> None:
-    from controller.efsm.dataset import write_text_atomic
+    from controller.files import write_text_atomic
     text = json.dumps(report, indent=1)
     if out is not None:
         write_text_atomic(out, text)

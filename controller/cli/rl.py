@@ -9,8 +9,6 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Annotated
 
@@ -21,6 +19,7 @@ from rich.progress import Progress
 
 from controller.behaviours import Braitenberg
 from controller.cli.app import app
+from controller.files import write_json_atomic
 from controller.rl.config import RLConfig
 from controller.rl.evaluate import Comparison, ProbeSample, Session, compare
 from controller.rl.model_file import ModelFileError, load_model, save_model
@@ -80,19 +79,6 @@ def _arena(name: str) -> Arena:
         return load_arena(name)
     except ArenaError as exc:
         raise typer.BadParameter(str(exc), param_hint="--arena/--sim") from None
-
-
-def write_json(path: Path, data: object) -> None:
-    """Atomically (temp file + rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def parse_settings(settings: list[str], eta: float) -> RLConfig:
@@ -193,7 +179,7 @@ def evaluate_cmd(
         from controller.rl.figures import write_figures
         report["figures"] = write_figures(figures, the_arena, result, meta)
     if out is not None:
-        write_json(out, report)
+        write_json_atomic(out, report)
     if as_json:
         typer.echo(json.dumps(report, indent=1))
     else:

@@ -278,6 +278,8 @@ def plot_recording(steps: list[Any], model: Any, out: Path, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from controller.files import save_figure_atomic
+
     odometry = Odometry(model)
     xs, ys = [], []
     for s in steps:
@@ -310,7 +312,7 @@ def plot_recording(steps: list[Any], model: Any, out: Path, title: str) -> None:
                     color=colour, label=colour)
         ax.set(xlabel="t s", ylabel="pixels", title="colour pixels")
     fig.tight_layout()
-    tmp = out.with_name(out.name + ".tmp.png")
-    fig.savefig(tmp, dpi=80)
-    plt.close(fig)
-    tmp.replace(out)
+    try:
+        save_figure_atomic(fig, out, dpi=80)
+    finally:
+        plt.close(fig)

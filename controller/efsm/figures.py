@@ -3,8 +3,6 @@ programs (Figure 13) and an executed path drawn on the arena. Written atomically
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -20,20 +18,14 @@ from matplotlib.patches import Circle, FancyArrowPatch
 from controller.efsm.forecaster import FloatArray, Forecaster
 from controller.efsm.graph import EfsmGraph
 from controller.efsm.symbols import SymbolScheme
+from controller.files import save_figure_atomic
 
 _RGB = {"R": "tab:red", "G": "tab:green", "B": "tab:blue", "E": "0.5"}
 
 
 def _save(fig: Figure, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png", dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        save_figure_atomic(fig, path)
     finally:
         plt.close(fig)
 

@@ -8,10 +8,11 @@ from typing import Any
 
 import torch
 
-from controller.efsm.dataset import EfsmDataset, write_bytes_atomic
+from controller.efsm.dataset import EfsmDataset
 from controller.efsm.elman import ElmanNet
 from controller.efsm.gru import GruNet
 from controller.efsm.train import make_model
+from controller.files import write_bytes_atomic
 
 FORMAT = "khepera-efsm-model"
 VERSION = 1

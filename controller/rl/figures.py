@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Circle
 
+from controller.files import save_figure_atomic
 from controller.rl.evaluate import Comparison, Trace
 
 ACTION_LABELS = ("0 left", "1 forward", "2 right")
@@ -62,8 +63,10 @@ def plot_path(path: Path, arena: ArenaLike, trace: Trace, mark_every: int = 50) 
     ax.set_aspect("equal")
     ax.set_title(f"Test path in {arena.name}, {len(xs) - 1} steps (numbers: time step)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        save_figure_atomic(fig, path, dpi=120)
+    finally:
+        plt.close(fig)
 
 
 def plot_q(path: Path, trace: Trace, which: str, steps: int = 200) -> None:
@@ -80,8 +83,10 @@ def plot_q(path: Path, trace: Trace, which: str, steps: int = 200) -> None:
     ax.set_xlabel("step")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        save_figure_atomic(fig, path, dpi=120)
+    finally:
+        plt.close(fig)
 
 
 def plot_gaussians(path: Path, gaussians_c: list[int], gaussians_a: list[int]) -> None:
@@ -92,8 +97,10 @@ def plot_gaussians(path: Path, gaussians_c: list[int], gaussians_a: list[int]) -
     ax.set_ylabel("Gaussians allocated")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        save_figure_atomic(fig, path, dpi=120)
+    finally:
+        plt.close(fig)
 
 
 def write_figures(folder: Path, arena: ArenaLike, result: Comparison,

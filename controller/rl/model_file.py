@@ -7,9 +7,8 @@ a `ModelFileError` naming the file and what is wrong.
 
 from __future__ import annotations
 
+import io
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
+from controller.files import write_bytes_atomic
 from controller.rl.config import RLConfig
 from controller.rl.policy import ModularPolicy
 
@@ -36,17 +36,9 @@ def save_model(path: str | Path, policy: ModularPolicy, metadata: dict[str, Any]
               "metadata": metadata or {}}
     arrays = {"c_centres": policy.net_c.centres, "c_weights": policy.net_c.weights,
               "a_centres": policy.net_a.centres, "a_weights": policy.net_a.weights}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, header=np.array(json.dumps(header)), **arrays)  # type: ignore[arg-type]
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    buf = io.BytesIO()
+    np.savez(buf, header=np.array(json.dumps(header)), **arrays)  # type: ignore[arg-type]
+    write_bytes_atomic(path, buf.getvalue())
 
 
 def load_model(path: str | Path) -> tuple[ModularPolicy, dict[str, Any]]:

@@ -1,0 +1,96 @@
+"""`ScaledClock` against `khepera sim --speed`: robot time on both sides of the serial link.
+
+At `D,10,10` a wheel turns 10 pulses per 10 ms of robot time, so one robot second is 1,000
+pulses; at speed 5 that second lasts 0.2 s of wall time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from sim_process import SimProcess, start_sim
+
+from controller.behaviours.base import ConstantSpeed
+from controller.loop import ControlLoop
+from drivers.base import ScaledClock, WallClock
+from drivers.serial import SerialRobot
+
+SPEED = 5.0
+
+
+async def test_scaled_clock_runs_speed_times_faster_than_wall_time() -> None:
+    clock = ScaledClock(SPEED)
+    wall0, robot0 = time.monotonic(), clock.now()
+    await clock.sleep_until(robot0 + 1.0)
+    wall, robot = time.monotonic() - wall0, clock.now() - robot0
+    assert 1.0 <= robot < 1.1  # never wakes early, on robot time
+    assert 0.2 <= wall < 0.22
+    assert robot == pytest.approx(wall * SPEED, rel=0.01)
+
+
+async def test_a_deadline_already_past_does_not_sleep() -> None:
+    clock = ScaledClock(SPEED)
+    wall0 = time.monotonic()
+    await clock.sleep_until(clock.now() - 3.0)
+    assert time.monotonic() - wall0 < 0.01
+
+
+@pytest.mark.parametrize("speed", [0.0, -2.0, float("nan"), float("inf")])
+def test_a_speed_that_is_not_positive_and_finite_is_refused(speed: float) -> None:
+    with pytest.raises(ValueError, match="speed factor"):
+        ScaledClock(speed)
+
+
+def test_serial_robot_keeps_wall_time_unless_given_a_clock() -> None:
+    assert isinstance(SerialRobot("/dev/null").clock, WallClock)
+    clock = ScaledClock(SPEED)
+    assert SerialRobot("/dev/null", clock=clock).clock is clock
+
+
+@pytest.fixture
+def fast_sim(tmp_path: Path) -> Iterator[SimProcess]:
+    process = start_sim(tmp_path / "khepera0", "--speed", f"{SPEED:g}")
+    yield process
+    process.stop()
+
+
+@pytest.mark.slow
+async def test_one_robot_second_at_speed_5_is_1000_pulses_in_a_fifth_of_a_second(
+        fast_sim: SimProcess) -> None:
+    clock = ScaledClock(SPEED)
+    async with SerialRobot(fast_sim.link, clock=clock) as robot:
+        await robot.set_encoders(0, 0)
+        wall0, t0 = time.monotonic(), clock.now()
+        await robot.set_speed(10, 10)
+        await clock.sleep_until(t0 + 1.0)
+        left, right = await robot.read_encoders()
+        wall = time.monotonic() - wall0
+        await robot.stop()
+    # A round trip through the pty is a few ms of wall time, i.e. tens of pulses at speed 5.
+    assert 900 <= left <= 1100 and 900 <= right <= 1100, (left, right)
+    assert 0.2 <= wall < 0.3
+
+
+@pytest.mark.slow
+async def test_the_control_loop_period_is_robot_time(fast_sim: SimProcess) -> None:
+    async with SerialRobot(fast_sim.link) as probe:
+        await probe.set_encoders(0, 0)
+    clock = ScaledClock(SPEED)
+    robot = SerialRobot(fast_sim.link, clock=clock)
+    loop = ControlLoop(robot, ConstantSpeed(robot.model, 10, 10))
+    assert loop.period == pytest.approx(0.05)
+    wall0 = time.monotonic()
+    summary = await loop.run(steps=20)  # 20 periods of 50 ms: one robot second
+    wall = time.monotonic() - wall0
+    assert summary.stopped_cleanly and summary.missed_deadlines <= 2
+    async with SerialRobot(fast_sim.link) as probe:
+        left, right = await probe.read_encoders()
+        await asyncio.sleep(0.05)
+        assert await probe.read_encoders() == (left, right)  # stopped on exit
+    # The first step's D to the stop one period after the 20th: 20 periods, ~1,000 pulses.
+    assert 900 <= left <= 1100 and 900 <= right <= 1100, (left, right)
+    assert 0.18 <= wall < 0.35
