@@ -7,10 +7,9 @@ Data: an exploration of the chapter-like hand-written EFSM (controller.efsm.grap
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 
+import _bench
 import numpy as np
 import torch
 
@@ -27,8 +26,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=200)
     args = ap.parse_args()
     torch.set_num_threads(1)
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
-          f"python {platform.python_version()}, torch {torch.__version__}")
+    print(f"machine: {_bench.machine()}, torch {torch.__version__}")
     g = chapter_graph()
     data = g.walk(args.points, np.random.default_rng(1), noise_s=0.03, noise_d=0.02)
     history, current = data.inputs()[:20], data.inputs()[20, :4]

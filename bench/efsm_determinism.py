@@ -1,7 +1,7 @@
 """Is the arena, as the robot experiences it, an EFSM? Per (true state, decision): the next
 state, symbol and d under several fresh noise seeds, from one saved world per state.
 
-Run: .venv/bin/python -m bench.efsm_determinism [--arena efsm] [--seed 101] [--points 40]
+Run: .venv/bin/python bench/efsm_determinism.py [--arena efsm] [--seed 101] [--points 40]
 (as a module: run as a file, bench/serial.py would shadow pyserial)
 A run of `--points` BPs with random decisions (seed) finds the states; from the first BP of
 each state, both decisions are rolled out `--repeats` times with the world's and the
@@ -15,6 +15,7 @@ import asyncio
 import time
 from collections import Counter
 
+import _bench  # noqa: F401  (first: takes bench/ off sys.path)
 import numpy as np
 
 from controller.cli.efsm import sim_truth

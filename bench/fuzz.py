@@ -15,14 +15,13 @@ from __future__ import annotations
 
 import argparse
 import collections
-import os
-import platform
 import sys
 import time
 import traceback
 from collections.abc import Callable
 from datetime import UTC, datetime
 
+import _bench
 import numpy as np
 
 from protocol import (
@@ -52,15 +51,6 @@ ODD_FIELDS = [b"", b"-", b"+5", b" 5", b"5 ", b"1_0", b"0x1f", b"999999999999999
 VERSION_REPLY = b"b,5.02,5.01\r\n"
 
 
-def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    with open("/proc/cpuinfo") as info:
-        for line in info:
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    return f"{platform.platform()}, {cpu}, {os.cpu_count()} cores, Python " \
-           f"{platform.python_version()}"
 
 
 class Inputs:
@@ -211,7 +201,7 @@ def main() -> int:
         ("Firmware.receive", firmware_target(firmware), False),
     ]
     print(f"# bench/fuzz.py --n {opts.n} --seed {opts.seed}; "
-          f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC; {machine()}")
+          f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC; {_bench.machine()}")
     failed = False
     for name, target, typed in targets:
         result = fuzz(name, target, gen, opts.n, typed)

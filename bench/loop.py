@@ -10,23 +10,18 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import platform
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import _bench
 import numpy as np
 
-# Run as `python bench/loop.py`, this folder comes first on sys.path and bench/serial.py would
-# shadow pyserial's `serial` package that the driver imports.
-_HERE = Path(__file__).resolve().parent
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
-
-from controller.behaviours import make_behaviour  # noqa: E402
-from controller.loop import ControlLoop, LoopSummary, StepRecord  # noqa: E402
-from drivers.serial import SerialRobot  # noqa: E402
+from controller.behaviours import make_behaviour
+from controller.loop import ControlLoop, LoopSummary, StepRecord
+from drivers.serial import SerialRobot
 
 
 class Times:
@@ -72,8 +67,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="per rate")
     parser.add_argument("--baud", type=int, default=38400)
     args = parser.parse_args()
-    print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
-          f"python {platform.python_version()}; {time.strftime('%Y-%m-%d %H:%M')}")
+    print(f"machine: {_bench.machine()}")
     print(f"link: khepera sim pty at {args.baud} baud (paced, 11 bits/char); behaviour "
           f"wall-follow; {args.seconds:g} s per rate")
     with tempfile.TemporaryDirectory() as tmp:

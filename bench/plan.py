@@ -7,10 +7,9 @@ Model: an Elman network trained (3,000 iterations) on the chapter-like hand-writ
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 
+import _bench
 import numpy as np
 import torch
 
@@ -25,8 +24,7 @@ def main() -> None:
     ap.add_argument("--kmax", type=int, default=16)
     args = ap.parse_args()
     torch.set_num_threads(1)
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
-          f"python {platform.python_version()}, torch {torch.__version__}")
+    print(f"machine: {_bench.machine()}, torch {torch.__version__}")
     g = chapter_graph()
     data = g.walk(87, np.random.default_rng(1), noise_s=0.03, noise_d=0.02)
     model = make_model("elman", 3, 8, seed=0)

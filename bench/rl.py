@@ -10,20 +10,16 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import os
-import platform
-import sys
 import time
-from pathlib import Path
+
+import _bench
 
 # bench/serial.py would shadow pyserial when this file runs as a script
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from controller.cli.rl import sim_session  # noqa: E402
-from controller.rl.train import train  # noqa: E402
-from sim_backend.arena import load_arena  # noqa: E402
+from controller.cli.rl import sim_session
+from controller.rl.train import train
+from sim_backend.arena import load_arena
 
 
 def main() -> None:
@@ -41,8 +37,7 @@ def main() -> None:
             return time.perf_counter() - t0, result.policy.net_c.size, result.policy.net_a.size
 
     seconds, g_c, g_a = asyncio.run(run())
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-          f"Python {platform.python_version()}")
+    print(f"machine: {_bench.machine()}")
     print(f"{args.steps} exploration steps in {args.arena}: {seconds:.2f} s "
           f"({args.steps / seconds:.0f} steps/s), Gaussians: C {g_c}, A {g_a}")
     print(json.dumps({"steps": args.steps, "arena": args.arena, "seconds": round(seconds, 3),

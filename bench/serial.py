@@ -18,34 +18,20 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import os
-import platform
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-# Run as `python bench/serial.py`, this file's folder comes first on sys.path and this file
-# would shadow pyserial's `serial` package that the driver imports.
-_HERE = Path(__file__).resolve().parent
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+import _bench
 
-from drivers.serial import BITS_PER_CHAR, SerialRobot  # noqa: E402
-from protocol import Command  # noqa: E402
+from drivers.serial import BITS_PER_CHAR, SerialRobot
+from protocol import Command
 
 CYCLE = (Command("N"), Command("H"), Command("D", (0, 0)))
 
 
-def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    with open("/proc/cpuinfo") as info:
-        for line in info:
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    return f"{platform.platform()}, {cpu}, {os.cpu_count()} cores, Python " \
-           f"{platform.python_version()}"
 
 
 class Sim:
@@ -123,8 +109,8 @@ def main() -> None:
                         "(default 38400 and 115200)")
     args = parser.parse_args()
     bauds = args.baud or [38400, 115200]
-    print(f"machine: {machine()}")
-    result: dict[str, object] = {"machine": machine()}
+    print(f"machine: {_bench.machine()}")
+    result: dict[str, object] = {"machine": _bench.machine()}
     with Sim(None) as sim:
         rt = asyncio.run(round_trips(sim.link, args.seconds))
         print(f"round trips (H, unpaced):         {rt['round_trips_per_s']:8.0f} /s "

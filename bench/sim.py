@@ -6,7 +6,8 @@ camera. Printed, with the machine it ran on:
   * steps/s with the camera and without it, rays cast vectorised (numpy, all rays at once);
   * the baseline in the same run: the same world with one pymunk `segment_query_first` per ray
     (plus, for camera columns whose first hit is an object, one more for the wall behind it);
-  * the cost as the arena grows: 10, 100 and 1,000 wall segments + objects, both casters.
+  * the cost as the arena grows: 10, 100 and 1,000 wall segments + objects, both casters;
+  * the rays alone by arena size, both casters: where they cross sets `VECTOR_LIMIT`.
 Rates are per CPU second of this process (`time.process_time`), the best of `--repeat` runs:
 the machine is shared, and CPU time is what "on one core" means there; the JSON also carries
 the wall-clock rates.
@@ -21,21 +22,15 @@ import argparse
 import functools
 import json
 import math
-import os
-import platform
-import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 
-_HERE = Path(__file__).resolve().parent
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+import _bench
+import numpy as np
 
-import numpy as np  # noqa: E402
-import pymunk  # noqa: E402
-
-from sim_backend.arena import Arena, load_arena, parse_arena  # noqa: E402
-from sim_backend.world import World  # noqa: E402
+from sim_backend.arena import Arena, load_arena, parse_arena
+from sim_backend.raycast_pymunk import VECTOR_LIMIT
+from sim_backend.world import World
 
 
 def control_steps(world: World, steps: int, camera: bool) -> tuple[float, float]:
@@ -111,17 +106,6 @@ def cluttered(n_items: int, seed: int = 0) -> Arena:
     })
 
 
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (f"{cpu}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
-            f"numpy {np.__version__}, pymunk {pymunk.version}, load {os.getloadavg()[0]:.2f}")
 
 
 def main() -> None:
@@ -130,7 +114,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--arena", default="efsm")
     args = parser.parse_args()
-    print(f"machine: {machine()}")
+    print(f"machine: {_bench.machine()}")
     arena = load_arena(args.arena)
 
     make = functools.partial(World, arena, seed=0)
@@ -163,6 +147,13 @@ def main() -> None:
         scaling[str(n)] = {"vectorised_us": 1e6 / v, "baseline_us": 1e6 / b}
         print(f"  {n:5d} segments+objects: vectorised {1e6 / v:8.0f} us, "
               f"baseline {1e6 / b:8.0f} us")
+    crossover: dict[str, dict[str, float]] = {}
+    print("rays only by arena size (the World switches to pymunk above "
+          f"{VECTOR_LIMIT} items), microseconds per step's cast:")
+    for n in (100, 300, 500, 700, 1000):
+        vec, pm = rays_only(World(cluttered(n), seed=0), calls=200)
+        crossover[str(n)] = {"vectorised_us": round(vec, 1), "pymunk_us": round(pm, 1)}
+        print(f"  {n:5d} segments+objects: vectorised {vec:8.0f} us, pymunk {pm:8.0f} us")
     print(json.dumps({
         "arena": arena.name, "steps": args.steps,
         "steps_per_s_camera": round(cam, 1), "steps_per_s_no_camera": round(no_cam, 1),
@@ -175,7 +166,8 @@ def main() -> None:
         "wall_clock_baseline_steps_per_s": round(wall_base, 1),
         "scaling_us_per_step": {k: {kk: round(vv, 1) for kk, vv in d.items()}
                                 for k, d in scaling.items()},
-        "machine": machine(),
+        "rays_only_us_by_items": crossover,
+        "machine": _bench.machine(),
     }))
 
 

@@ -17,8 +17,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import os
-import platform
 import re
 import subprocess
 import sys
@@ -27,28 +25,17 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-# Run as `python bench/soak.py`, this folder would come first on sys.path and shadow packages.
-_HERE = Path(__file__).resolve().parent
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+import _bench
 
-from controller.behaviours import make_behaviour  # noqa: E402
-from controller.loop import ControlLoop  # noqa: E402
-from controller.recording import RecordingWriter, load_recording  # noqa: E402
-from drivers.base import RobotError  # noqa: E402
-from drivers.serial import SerialRobot  # noqa: E402
+from controller.behaviours import make_behaviour
+from controller.loop import ControlLoop
+from controller.recording import RecordingWriter, load_recording
+from drivers.base import RobotError
+from drivers.serial import SerialRobot
 
 DEFAULT_FAULTS = "drop=0.02,corrupt=0.02,truncate=0.01,delay=0.005@0.3,garbage=0.01"
 
 
-def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    with open("/proc/cpuinfo") as info:
-        for line in info:
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    return f"{platform.platform()}, {cpu}, {os.cpu_count()} cores, Python " \
-           f"{platform.python_version()}"
 
 
 class CountingRobot(SerialRobot):
@@ -124,7 +111,7 @@ def main() -> int:
         sim_options += ["--baud", str(opts.baud)]
     print(f"# bench/soak.py --minutes {opts.minutes:g} --period {opts.period:g} --faults "
           f"{opts.faults} --baud {opts.baud} --retries {opts.retries}; "
-          f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC; {machine()}", flush=True)
+          f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC; {_bench.machine()}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         proc, link, log = start_sim(Path(tmp), sim_options)
         try:

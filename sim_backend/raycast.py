@@ -38,13 +38,13 @@ PRODUCT_ROWS = 512
 class RayHits(NamedTuple):
     """Nearest wall and nearest object along each ray (inf and -1 where nothing is hit).
 
-    `depth` and `index` hold the wall (row 0) and the object (row 1) of each ray side by side,
+    `depth` and `item_index` hold the wall (row 0) and the object (row 1) of each ray side by side,
     so that the consumers (the camera's row edges, the IR curve) treat both in one operation.
     `wall_incidence` is |cos| of the angle between the ray and the nearest wall's normal (1
     square on, 0 grazing or where no wall is hit). A named tuple: it is built every step."""
 
     depth: FloatArray  # (2, R): distance to the nearest wall, to the nearest object
-    index: IntArray  # (2, R): arena index of that wall, of that object
+    item_index: IntArray  # (2, R): arena index of that wall, of that object
     hits_object: npt.NDArray[np.bool_]  # the object is nearer than the wall
     wall_incidence: FloatArray
 
@@ -55,24 +55,28 @@ class RayHits(NamedTuple):
                    object_t < wall_t, wall_incidence)
 
     def part(self, sl: slice) -> RayHits:
-        return RayHits(self.depth[:, sl], self.index[:, sl], self.hits_object[sl],
+        return RayHits(self.depth[:, sl], self.item_index[:, sl], self.hits_object[sl],
                        self.wall_incidence[sl])
 
     @property
     def wall_t(self) -> FloatArray:
-        return self.depth[0]
+        row: FloatArray = self.depth[0]
+        return row
 
     @property
     def object_t(self) -> FloatArray:
-        return self.depth[1]
+        row: FloatArray = self.depth[1]
+        return row
 
     @property
     def wall_index(self) -> IntArray:
-        return self.index[0]
+        row: IntArray = self.item_index[0]
+        return row
 
     @property
     def object_index(self) -> IntArray:
-        return self.index[1]
+        row: IntArray = self.item_index[1]
+        return row
 
     @property
     def t(self) -> FloatArray:

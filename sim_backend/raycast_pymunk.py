@@ -17,7 +17,7 @@ import pymunk
 from sim_backend.raycast import FloatArray, IntArray, RayHits
 
 # numpy's cast costs about 1 µs per item for a step's 128 rays, pymunk's index about 550 µs
-# whatever the arena (bench/RESULTS.md, "Caster crossover"); they cross near 600 items
+# whatever the arena (`bench/sim.py` prints both by arena size); they cross near 600 items
 VECTOR_LIMIT = 500
 WALLS, OBJECTS, ROBOT = 0b001, 0b010, 0b100
 WALL_TYPE_BASE = 1 << 20

@@ -334,8 +334,9 @@ class World:
             value = value + sigma * self.rng.standard_normal(value.shape[0])
         # interp through (0, 0) and (max, max) clamps to 0..max exactly (x ↦ 1.0 · x in
         # between), in one call where np.clip's wrapper or minimum(maximum()) take two
-        return np.interp(value, self._reading_range, self._reading_range).round().astype(
-            np.int64)
+        clamped = np.interp(value, self._reading_range, self._reading_range)
+        reading: npt.NDArray[np.int64] = clamped.round().astype(np.int64)
+        return reading
 
     def colour_range(self) -> FloatArray:
         """`colour_range_values` of the colour rays, with the per-arena lookups precomputed."""
