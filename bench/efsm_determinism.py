@@ -2,7 +2,6 @@
 state, symbol and d under several fresh noise seeds, from one saved world per state.
 
 Run: .venv/bin/python bench/efsm_determinism.py [--arena efsm] [--seed 101] [--points 40]
-(as a module: run as a file, bench/serial.py would shadow pyserial)
 A run of `--points` BPs with random decisions (seed) finds the states; from the first BP of
 each state, both decisions are rolled out `--repeats` times with the world's and the
 firmware's noise generators re-seeded (1000 + k, 2000 + k), the world restored in between.
