@@ -10,7 +10,8 @@ camera. Printed, with the machine it ran on:
   * the rays alone by arena size, both casters: where they cross sets `VECTOR_LIMIT`.
 Rates are per CPU second of this process (`time.process_time`), the best of `--repeat` runs:
 the machine is shared, and CPU time is what "on one core" means there; the JSON also carries
-the wall-clock rates.
+the wall-clock rates. The four headline runs take turns within each repeat, so that the
+vectorised rates and the baseline they are compared with see the same machine load.
 The last line is one JSON object.
 
     .venv/bin/python bench/sim.py [--steps 2000] [--repeat 3]
@@ -63,6 +64,20 @@ def best(make: Callable[[], World], steps: int, camera: bool, repeat: int,
 
 
 WALL_CLOCK: list[float] = []  # best wall-clock rate of each `best` call, in call order
+
+
+def headline(make: Callable[[], World], steps: int, repeat: int) -> dict[str, tuple[float, float]]:
+    """Best (CPU, wall-clock) steps/s of camera on/off, vectorised/baseline, taking turns."""
+    runs = {"cam": (steps, True, False), "no_cam": (steps, False, False),
+            "base_cam": (steps // 4, True, True), "base_no_cam": (steps // 4, False, True)}
+    out = dict.fromkeys(runs, (0.0, 0.0))
+    for _ in range(repeat):
+        for name, (n, camera, baseline) in runs.items():
+            world = make()
+            world.caster = world.pymunk_caster if baseline else world.geometry.cast
+            cpu, wall = control_steps(world, n, camera)
+            out[name] = (max(out[name][0], cpu), max(out[name][1], wall))
+    return out
 
 
 def rays_only(world: World, calls: int = 2000) -> tuple[float, float]:
@@ -122,11 +137,10 @@ def main() -> None:
     print(f"arena {arena.name!r}: {len(arena.walls)} walls, {len(arena.objects)} objects; "
           f"physics dt {make().physics_dt * 1000:.1f} ms; {args.steps} steps of 50 ms")
     print("steps per CPU second of this process:")
-    cam = best(make, args.steps, True, args.repeat)
-    no_cam = best(make, args.steps, False, args.repeat)
-    base_cam = best(make, args.steps // 4, True, args.repeat, baseline=True)
-    base_no_cam = best(make, args.steps // 4, False, args.repeat, baseline=True)
-    wall_cam, wall_no_cam, wall_base = WALL_CLOCK[0], WALL_CLOCK[1], WALL_CLOCK[2]
+    rates = headline(make, args.steps, args.repeat)
+    cam, no_cam, base_cam, base_no_cam = (rates[k][0] for k in ("cam", "no_cam", "base_cam",
+                                                                 "base_no_cam"))
+    wall_cam, wall_no_cam, wall_base = (rates[k][1] for k in ("cam", "no_cam", "base_cam"))
     print(f"  vectorised, camera on : {cam:8.0f} steps/s ({cam * 0.05:6.0f}x real time)")
     print(f"  vectorised, camera off: {no_cam:8.0f} steps/s")
     print(f"  baseline,   camera on : {base_cam:8.0f} steps/s (one segment_query_first per ray)")

@@ -121,26 +121,22 @@ class Geometry:
         #: reflectivity by `hit_index` (walls, then objects, then 0 for "nothing": index -1)
         self.hit_reflectivity = np.concatenate(
             [self.wall_reflectivity, self.object_reflectivity, [0.0]])
-        #: rows per item block: one zero row, then the walls or the objects, padded with zero
-        #: rows to the same length so that walls and objects go through one argmin and one min
-        self.block = max(self.n_walls, self.n_objects) + 1
         self._basis = self._item_basis()
-        r2 = np.full(self.block, -1.0)  # the zero and padding rows miss
-        r2[1:self.n_objects + 1] = self.circ_r2
-        self._circle_r2 = r2[:, None]
+        self._circle_r2 = np.concatenate([[-1.0], self.circ_r2])[:, None]  # the zero row misses
         self._identity = _pose_terms(0.0, 0.0, 0.0)
 
     def _item_basis(self) -> FloatArray:
         """B of shape (N_POSE, M · N_FEATURES): item rows = (pose terms @ B).reshape(M, F).
 
-        Rows, in six blocks of `block` rows: den, nt, ns' (the segment test's denominator and
-        the numerators of t and of s − ½), the incidence cosine, then b and perp (distance
-        along the ray to the closest approach of a circle, and the miss distance there). Each
-        block starts with a zero row, an item that no ray hits, so that `argmin` lands on it
-        (index 0, hence −1 after the shift) exactly when a ray hits nothing; zero rows pad the
-        shorter of walls and objects. Everything is in the body frame: p ↦ R(−θ)(p − (x, y))."""
-        nw, no, blk = self.n_walls, self.n_objects, self.block
-        basis = np.zeros((N_POSE, 6 * blk, N_FEATURES))
+        Rows, in blocks of nw + 1 per wall quantity and no + 1 per object quantity: den, nt,
+        ns' (the segment test's denominator and the numerators of t and of s − ½), the
+        incidence cosine, then b and perp (distance along the ray to the closest approach of a
+        circle, and the miss distance there). Each block starts with a zero row, an item that no
+        ray hits, so that `argmin` lands on it (index 0, hence −1 after the shift) exactly when
+        a ray hits nothing. Everything is in the body frame: p ↦ R(−θ)(p − (x, y))."""
+        nw, no = self.n_walls, self.n_objects
+        w1, o1 = nw + 1, no + 1
+        basis = np.zeros((N_POSE, 4 * w1 + 2 * o1, N_FEATURES))
         one, c, s, big_x, big_y, px, py = range(N_POSE)
 
         def vec(vx: FloatArray, vy: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -163,15 +159,15 @@ class Geometry:
         k = np.zeros((N_POSE, nw))  # cross(a − pose, e), rotation invariant
         k[one] = self.seg_a[:, 0] * self.seg_e[:, 1] - self.seg_a[:, 1] * self.seg_e[:, 0]
         k[px], k[py] = -self.seg_e[:, 1], self.seg_e[:, 0]
-        den, nt, ns, inc = (slice(i * blk + 1, i * blk + 1 + nw) for i in range(4))
+        den, nt, ns, inc = (slice(i * w1 + 1, (i + 1) * w1) for i in range(4))
         basis[:, den, dx], basis[:, den, dy] = ey, -ex  # d × e'
         basis[:, nt, unit], basis[:, nt, ox], basis[:, nt, oy] = k, -ey, ex  # (a'−o) × e'
         basis[:, ns, dy], basis[:, ns, dx], basis[:, ns, lf] = ax, -ay, minus_one  # (a'−o) × d
         basis[:, ns] -= 0.5 * basis[:, den]
         basis[:, inc, dx], basis[:, inc, dy] = nx, ny
         cx, cy = point(self.circ_c[:, 0], self.circ_c[:, 1])
-        b = slice(4 * blk + 1, 4 * blk + 1 + no)
-        perp = slice(5 * blk + 1, 5 * blk + 1 + no)
+        b = slice(4 * w1 + 1, 4 * w1 + o1)
+        perp = slice(4 * w1 + o1 + 1, 4 * w1 + 2 * o1)
         basis[:, b, dx], basis[:, b, dy], basis[:, b, pf] = cx, cy, minus_one  # (c'−o)·d
         basis[:, perp, dy], basis[:, perp, dx], basis[:, perp, lf] = cx, -cy, minus_one
         return basis.reshape(N_POSE, -1)
@@ -187,28 +183,28 @@ class Geometry:
         return self.hits(product(self.items_at(self._identity), features), np.arange(len(ox)))
 
     def hits(self, y: FloatArray, ar: IntArray) -> RayHits:
-        """Nearest hits from the (6·block, R) products of item rows and ray feature columns."""
-        k = self.block
-        # candidates[0] = t of each wall, [1] = t of each object, inf where missed: walls and
-        # objects then share one `where`, one `argmin` and one `min`
-        value = np.empty((2, k, len(ar)))
-        ok = np.empty((2, k, len(ar)), dtype=bool)
+        """Nearest hits from the (M, R) products of item rows and ray feature columns."""
+        w1 = self.n_walls + 1
+        depth = np.empty((2, len(ar)))
+        index = np.empty((2, len(ar)), dtype=np.intp)
         with np.errstate(divide="ignore", invalid="ignore"):
             # |s − ½| <= ½ is 0 <= s <= 1, and NaN and ±inf
             # (parallel rays, the zero rows) compare false
-            den = y[:k]
-            np.greater_equal(np.divide(y[k:2 * k], den, out=value[0]), 0.0, out=ok[0])
-            ok[0] &= np.abs(y[2 * k:3 * k] / den) <= 0.5
-            b, perp = y[4 * k:5 * k], y[5 * k:]
+            den = y[:w1]
+            t = y[w1:2 * w1] / den
+            t = np.where((t >= 0.0) & (np.abs(y[2 * w1:3 * w1] / den) <= 0.5), t, np.inf)
+            t.argmin(0, out=index[0])
+            depth[0] = t[index[0], ar]
+            incidence = np.abs(y[3 * w1:4 * w1][index[0], ar])
+            o1 = (y.shape[0] - 4 * w1) // 2
+            b, perp = y[4 * w1:4 * w1 + o1], y[4 * w1 + o1:]
             root = np.sqrt(self._circle_r2 - perp * perp)  # NaN where the ray misses
             # entry point, or 0 when the ray starts inside (its exit is still ahead)
-            np.greater_equal(b + root, 0.0, out=ok[1])
-            np.maximum(np.subtract(b, root, out=value[1]), 0.0, out=value[1])
-            candidates = np.where(ok, value, np.inf)
-        nearest = candidates.argmin(1)  # (2, R)
-        incidence = np.abs(y[3 * k:4 * k][nearest[0], ar])
-        depth: FloatArray = candidates.min(1)
-        return RayHits(depth, nearest - 1, depth[1] < depth[0], incidence)
+            tc = np.where(b + root >= 0.0, np.maximum(b - root, 0.0), np.inf)
+            tc.argmin(0, out=index[1])
+            depth[1] = tc[index[1], ar]
+        index -= 1  # the zero rows: −1, nothing hit
+        return RayHits(depth, index, depth[1] < depth[0], incidence)
 
 
 def product(items: FloatArray, features: FloatArray) -> FloatArray:

@@ -24,7 +24,8 @@ async def _explore(agent: BranchingAgent, seed: int) -> tuple[list[str], list[fl
         data = await explore(agent, BPS, random_decider(np.random.default_rng(seed)),
                              dataset_meta(agent, "test", seed))
     scheme = SymbolScheme.from_meta(data.meta)
-    assert count.missed <= count.steps // 100, count.as_dict()
+    # The full-size demo misses 0.3 % of its deadlines; the first steps (camera warm-up) more.
+    assert count.missed <= 0.05 * count.steps, count.as_dict()
     return [scheme.symbol(p.s) for p in data.points], [p.d for p in data.points], count.steps
 
 

@@ -12,6 +12,7 @@ from sim_backend.arena import load_arena
 from sim_backend.camera import SHADES, CameraRenderer
 from sim_backend.raycast import RayHits
 from sim_backend.world import World
+from tests.sim.helpers import arena, open_room
 
 
 def _poses(world: World, n: int, seed: int) -> list[tuple[float, float, float]]:
@@ -91,3 +92,34 @@ def test_table_camera_equals_per_pixel_rendering() -> None:
         assert np.array_equal(frame, _per_pixel(renderer, hits))
         seen_object += bool(hits.hits_object.any())
     assert seen_object >= 9  # the object overlay was exercised
+
+
+def test_uniform_reflectivity_folded_into_the_mean_reads_as_the_per_ray_lookup() -> None:
+    """Walls and a post all of reflectivity 0.6: the folded mean gives the per-ray product."""
+    post = {"id": 1, "x": 90.0, "y": 0.0, "radius": 20.0, "height": 60.0, "colour": "red",
+            "reflectivity": 0.6}
+    room = arena([(-150, -150, 150, -150), (150, -150, 150, 150), (150, 150, -150, 150),
+                  (-150, 150, -150, -150)], [post])
+    room = room.model_copy(update={"walls": [w.model_copy(update={"reflectivity": 0.6})
+                                             for w in room.walls]})
+    world = World(room, seed=0)
+    assert world._ir_mean_uniform is not None
+    readings = []
+    for pose in [(0.0, 0.0, 0.0), (60.0, -100.0, 1.2), (-100.0, 90.0, 2.5)]:
+        world.set_pose(*pose)
+        folded = world.ir_noise_free()
+        world._ir_mean_uniform, kept = None, world._ir_mean_uniform
+        per_ray = world.ir_noise_free()
+        world._ir_mean_uniform = kept
+        assert np.allclose(folded, per_ray, rtol=1e-12, atol=1e-9)
+        readings.append(folded)
+    assert max(r.max() for r in readings) > 100  # something is seen near
+    mixed = World(open_room(), seed=0)  # default reflectivity 1 everywhere: folded too
+    assert mixed._ir_mean_uniform is not None
+    assert World(load_arena("default"), seed=0)._ir_mean_uniform is None  # it mixes surfaces
+
+
+def test_readings_round_half_to_even_and_clamp_to_0_1023() -> None:
+    world = World(open_room(), seed=0)
+    raw = np.array([-3.7, 0.5, 1.5, 2.5, 7.49, 1022.6, 1023.4, 1e6])
+    assert world._noisy_reading(raw, 0.0).tolist() == [0, 0, 2, 2, 7, 1023, 1023, 1023]
