@@ -15,6 +15,7 @@ from drivers.base import (
     RobotError,
     RobotProtocolError,
     RobotTimeout,
+    ScaledClock,
     Sensing,
     Version,
     WallClock,
@@ -22,5 +23,5 @@ from drivers.base import (
 
 __all__ = [
     "Camera", "CameraError", "Clock", "Frame", "MotionStatus", "Robot", "RobotDisconnected",
-    "RobotError", "RobotProtocolError", "RobotTimeout", "Sensing", "Version", "WallClock",
+    "RobotError", "RobotProtocolError", "RobotTimeout", "ScaledClock", "Sensing", "Version", "WallClock",
 ]

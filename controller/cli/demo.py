@@ -42,6 +42,7 @@ ARENA = "efsm"
 #: Simulated seconds per wall second of `--via-serial`, chosen by measurement (bench/RESULTS.md):
 #: at 8 the first 20 BPs of seed 0 match the in-process run symbol for symbol (|Δd| ≤ 0.01) with
 #: 6 of 8,726 deadlines missed; at 16 the sequence diverges by BP 8 and frames lag 6 periods.
+#: Full size at 8: 101 BPs in ~300 s, the whole demo in ~415 s (the in-process one ~165 s).
 SERIAL_SPEED = 8.0
 
 
