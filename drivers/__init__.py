@@ -23,5 +23,6 @@ from drivers.base import (
 
 __all__ = [
     "Camera", "CameraError", "Clock", "Frame", "MotionStatus", "Robot", "RobotDisconnected",
-    "RobotError", "RobotProtocolError", "RobotTimeout", "ScaledClock", "Sensing", "Version", "WallClock",
+    "RobotError", "RobotProtocolError", "RobotTimeout", "ScaledClock", "Sensing", "Version",
+    "WallClock",
 ]
