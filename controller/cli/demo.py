@@ -59,8 +59,9 @@ def demo(
 ) -> None:
     """Explore, train, evaluate, plan and execute on the simulated efsm arena."""
     from controller.files import write_text_atomic
-    size = dict(bps=30, iters=800, test=25, starts=5, horizon=4) if quick else \
-        dict(bps=101, iters=5000, test=60, starts=20, horizon=5)
+    size = dict(bps=30, iters=800, test=25, starts=5, horizon=4, rl_steps=1500, rl_seeds=1) \
+        if quick else dict(bps=101, iters=5000, test=60, starts=20, horizon=5, rl_steps=5500,
+                           rl_seeds=3)
     t0 = time.perf_counter()
     numbers = asyncio.run(_demo(out, seed, goal, size, speed if via_serial else None))
     numbers["seconds"] = round(time.perf_counter() - t0, 1)
@@ -76,6 +77,7 @@ def _step(text: str) -> None:
 async def _demo(out: Path, seed: int, goal_text: str, size: dict[str, int],
                 serial_speed: float | None) -> dict[str, Any]:
     from controller.cli.efsm import sim_truth
+    from controller.cli.rl import rl_report
     from controller.efsm.dataset import save_dataset
     from controller.efsm.explore import dataset_meta, explore, random_decider
     from controller.efsm.figures import draw_graph, draw_tree
@@ -142,6 +144,13 @@ async def _demo(out: Path, seed: int, goal_text: str, size: dict[str, int],
     await held.truth.agent.__aexit__(None, None, None)
     write_text_atomic(out / "plan.json", json.dumps(demo_run, indent=1))
     files += [str(out / n) for n in ("planning.json", "plan.json", "executed_path.png")]
+    _step(f"reactive behaviour: RBF Q-learning in e2 ({size['rl_steps']} exploration steps)")
+    rl = await rl_report(out / "rl", "e2", size["rl_steps"], seed, eval_seeds=size["rl_seeds"])
+    files += [*rl["figures"], str(out / "rl" / "evaluation.json")]  # type: ignore[misc]
+    rl_numbers = {name: {k: v["mean"] for k, v in metrics.items()
+                         if k in ("collisions_per_1000", "collisions_per_1000_world",
+                                  "near_red_fraction")}
+                  for name, metrics in rl["policies"].items()}  # type: ignore[attr-defined]
     rep = ev.report
     return {"preprocessing": {"before": pre.before, "after": pre.after},
             "train_mse": fit.mse, "train_seconds": fit.seconds,
@@ -153,6 +162,7 @@ async def _demo(out: Path, seed: int, goal_text: str, size: dict[str, int],
             "plan": {k: demo_run[k] for k in ("program", "goal_reached", "distance",
                                                "optimal_distance")},
             "exploration": exploration, "via_serial": serial_speed is not None,
+            "rl": rl_numbers,
             "files": files}
 
 

@@ -131,6 +131,33 @@ def train_cmd(
     asyncio.run(run())
 
 
+async def rl_report(folder: Path, arena_name: str = "e2", steps: int = 5500, seed: int = 0,
+                    eval_seeds: int = 3, eval_steps: int = 500) -> dict[str, object]:
+    """Train in `arena_name`, compare learned / random / Braitenberg, write the figures.
+
+    The reactive-learning part of `khepera demo`: the same code as `rl train` + `rl evaluate
+    --figures`, with fewer evaluation seeds so that it fits the demo's time budget.
+    """
+    from controller.rl.figures import write_figures
+
+    the_arena = _arena(arena_name)
+    config = RLConfig()
+    robot, camera, _ = sim_session(the_arena, seed, random_start=False)
+    async with robot, camera:
+        result = await train(robot, camera, steps, np.random.default_rng(seed), config)
+    meta = {"arena": arena_name, "steps": steps, "seed": seed,
+            "gaussians_c": result.gaussians_c, "gaussians_a": result.gaussians_a}
+    save_model(folder / f"rl_{arena_name}.npz", result.policy, meta)
+    comparison = await compare(result.policy, lambda s: sim_session(the_arena, s),
+                               list(range(eval_seeds)), eval_steps,
+                               lambda r: Braitenberg(r.model))
+    report = {**comparison.report, "trained": {"arena": arena_name, "steps": steps,
+                                               "seed": seed, "seconds": result.seconds}}
+    report["figures"] = write_figures(folder, the_arena, comparison, meta)
+    write_json_atomic(folder / "evaluation.json", report)
+    return report
+
+
 @rl_app.command("evaluate")
 def evaluate_cmd(
     model: Annotated[Path, typer.Option("--model", help="Model file from `khepera rl train`.")],

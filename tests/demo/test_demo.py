@@ -28,3 +28,9 @@ def test_quick_demo_writes_the_report(tmp_path: Path) -> None:
     assert {"program", "predicted", "executed", "goal_reached", "distance",
             "optimal_distance"} <= set(plan)
     assert summary["planning"]["lookup"]["cases"] > 0
+    # the reactive-learning part: figures of issue 5 and the three policies compared
+    for name in ("path_e2.png", "q_c.png", "q_a.png", "q_joint.png", "gaussians.png",
+                 "evaluation.json"):
+        assert (out / "rl" / name).stat().st_size > 0, name
+    assert set(summary["rl"]) == {"learned", "random", "braitenberg"}
+    assert summary["rl"]["random"]["collisions_per_1000"] > 0  # random exploration does collide
