@@ -116,6 +116,9 @@ class KheperaSettings(BaseSettings):
     robot: str = "khepera2"  # a preset name or a RobotModel JSON file
     camera: int | str | None = None  # V4L2 index, device path or stream URL
     control_period_s: float | None = Field(default=None, gt=0, le=5)  # None: the preset's
+    # After the port vanishes (adapter unplugged), wait this long for it to come back and carry
+    # on; None: stop the run with an error (the default: a robot left alone is stopped).
+    reconnect_s: float | None = Field(default=None, gt=0, le=3600)
     behaviour: str = "wall-follow"
     robot_id: str = Field(default="khepera", pattern=r"^[A-Za-z0-9_.-]+$")
     record: Path | None = None  # strftime codes allowed: run-%Y%m%d-%H%M%S.jsonl

@@ -166,6 +166,12 @@ class Odometry:
         self._last_t = now
         return self.pose
 
+    def reanchor(self) -> None:
+        """Take the next reading as the new reference (the robot may have been reset)."""
+        self._last = None
+        self._last_t = None
+        self._rejected_in_row = 0
+
     def _plausible(self, d_left: int, d_right: int, elapsed_s: float) -> bool:
         limit = (self.model.max_speed * 100.0 * max(elapsed_s, 0.0) * self.MARGIN
                  + self.SLACK_PULSES)

@@ -9,8 +9,10 @@ recording is closed intact) and closes the drivers the loop opened.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -23,11 +25,12 @@ from controller.features import (
     extract_features,
     normalise_proximity,
 )
-from drivers.base import Camera, Clock, Robot
+from drivers.base import Camera, Clock, Robot, RobotDisconnected, RobotError
 
 log = logging.getLogger(__name__)
 
 STOP_TIMEOUT_S = 1.0  # a dead port must not hold the exit path for longer than this
+RECONNECT_POLL_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -49,6 +52,7 @@ class LoopSummary:
     distance_mm: float = 0.0  # path length from the encoders
     reason: str = "not started"  # "duration", "steps", "stopped", "error", "cancelled"
     stopped_cleanly: bool = False  # the final stop command was acknowledged
+    reconnects: int = 0  # times the port vanished and came back (with `reconnect_s`)
 
 
 class StepObserver(Protocol):
@@ -63,7 +67,7 @@ class ControlLoop:
     def __init__(self, robot: Robot, behaviour: Behaviour, camera: Camera | None = None,
                  period: float | None = None, clock: Clock | None = None,
                  observers: Sequence[StepObserver] = (), features: FeatureConfig | None = None,
-                 open_drivers: bool = True) -> None:
+                 open_drivers: bool = True, reconnect_s: float | None = None) -> None:
         self.robot = robot
         self.behaviour = behaviour  # may be replaced while running (telemetry commands)
         self.camera = camera
@@ -74,6 +78,7 @@ class ControlLoop:
         self.observers = list(observers)
         self.features = features or FeatureConfig()
         self.open_drivers = open_drivers
+        self.reconnect_s = reconnect_s  # None: a vanished port ends the run
         self.summary = LoopSummary()
         self._stop_requested = False
         self._last_command: WheelCommand | None = None
@@ -125,7 +130,14 @@ class ControlLoop:
                 return "steps"
             if duration is not None and deadline - t0 >= duration - 1e-9:
                 return "duration"
-            await self._one_step(summary, odometry, t0)
+            try:
+                await self._one_step(summary, odometry, t0)
+            except RobotDisconnected as exc:
+                if self.reconnect_s is None:
+                    raise
+                await self._reconnect(exc)
+                summary.reconnects += 1
+                odometry.reanchor()
             now = self.clock.now()
             summary.elapsed_s = now - t0
             deadline += self.period
@@ -134,6 +146,26 @@ class ControlLoop:
                 slots = math.floor((now - t0) / self.period) + 1
                 deadline = t0 + slots * self.period
             await self.clock.sleep_until(deadline)
+
+    async def _reconnect(self, lost: RobotDisconnected) -> None:
+        """Wait (wall time: the port is a thing in the world) for the port to come back."""
+        assert self.reconnect_s is not None
+        log.warning("%s; waiting up to %g s for the port to come back", lost, self.reconnect_s)
+        give_up = time.monotonic() + self.reconnect_s
+        # The port is gone: there is nothing to close cleanly, only our side to release.
+        with contextlib.suppress(RobotError, OSError, TimeoutError):
+            await asyncio.wait_for(self.robot.close(), STOP_TIMEOUT_S)
+        while True:
+            try:
+                await self.robot.open()
+                await self.robot.stop()  # the behaviour decides again from fresh readings
+            except (RobotError, OSError) as exc:
+                if time.monotonic() >= give_up:
+                    raise lost from exc
+                await asyncio.sleep(RECONNECT_POLL_S)
+                continue
+            log.warning("reconnected to the robot; carrying on")
+            return
 
     async def _one_step(self, summary: LoopSummary, odometry: Odometry, t0: float) -> None:
         if self.camera is not None:

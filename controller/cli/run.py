@@ -163,6 +163,9 @@ def run(
                     "[default: 38400].")] = None,
     period: Annotated[float | None, typer.Option("--period", help="Control period "
                       "in s (default: the robot model's).")] = None,
+    reconnect: Annotated[float | None, typer.Option("--reconnect", help="If the port vanishes, "
+                         "wait up to this many seconds for it to come back and carry on "
+                         "(default: stop with an error).")] = None,
     status: Annotated[bool, typer.Option("--status/--no-status", help="Live status line.")] = True,
 ) -> None:
     """Run a behaviour until --duration/--steps or Ctrl-C; the motors stop on every exit."""
@@ -172,7 +175,7 @@ def run(
         "behaviour": behaviour, "models.rl": model, "port": port, "camera": camera,
         "record": record, "mqtt.url": mqtt, "robot_id": robot_id, "mqtt.ca_file": ca_file,
         "mqtt.tls_insecure": mqtt_insecure, "mqtt.rate_hz": rate, "robot": robot, "baud": baud,
-        "control_period_s": period}
+        "control_period_s": period, "reconnect_s": reconnect}
     if sim is not None and port is not None:
         raise fail("give exactly one of --sim ARENA or --port URL")
     try:
@@ -201,7 +204,8 @@ def run(
                                              frames=frames, meta=meta))
         except (OSError, RecordingError) as exc:
             raise fail(f"cannot record to {record_path}: {exc}") from None
-    loop = ControlLoop(rig.robot, chosen, camera=rig.camera, period=period_s, observers=observers)
+    loop = ControlLoop(rig.robot, chosen, camera=rig.camera, period=period_s, observers=observers,
+                       reconnect_s=settings.reconnect_s)
     telemetry = None
     if telemetry_url is not None:
         try:
