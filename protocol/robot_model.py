@@ -8,12 +8,12 @@ Speeds are in protocol units: 1 unit = 1 pulse per 10 ms.
 from __future__ import annotations
 
 import itertools
-import json
-from importlib import resources
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from protocol.datafiles import read_named_json
 
 PULSE_SLOTS_PER_S = 100.0  # the speed unit is pulses per 10 ms
 
@@ -139,23 +139,10 @@ class RobotModelError(ValueError):
 
 def load_robot_model(name_or_path: str | Path) -> RobotModel:
     """A shipped preset by name, or a JSON file a user wrote."""
-    path = Path(name_or_path)
-    if str(name_or_path) in PRESETS:
-        text = resources.files("protocol").joinpath(f"presets/{name_or_path}.json").read_text()
-        source = f"preset {name_or_path!r}"
-    elif path.suffix == ".json" or path.exists():
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise RobotModelError(f"cannot read robot model file {path}: {exc}") from None
-        source = str(path)
-    else:
-        raise RobotModelError(f"unknown robot preset {name_or_path!r}; presets: "
-                              f"{', '.join(PRESETS)}, or a path to a JSON file")
+    data, source = read_named_json(name_or_path, package="protocol", folder="presets",
+                                   shipped=PRESETS, what="robot preset", error=RobotModelError)
     try:
-        return RobotModel.model_validate(json.loads(text))
-    except json.JSONDecodeError as exc:
-        raise RobotModelError(f"{source}: not valid JSON: {exc}") from None
+        return RobotModel.model_validate(data)
     except ValidationError as exc:
         problems = "; ".join(
             f"{'.'.join(str(p) for p in e['loc']) or '<root>'}: {e['msg']}" for e in exc.errors()

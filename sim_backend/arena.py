@@ -8,13 +8,13 @@ the offending field (e.g. ``objects.1.radius: Input should be greater than 0``).
 
 from __future__ import annotations
 
-import json
 import math
-from importlib import resources
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from protocol.datafiles import read_named_json
 
 ARENA_VERSION = 1
 SHIPPED_ARENAS = ("default", "e1", "e2", "efsm")
@@ -149,23 +149,8 @@ class ArenaError(ValueError):
 
 def load_arena(name_or_path: str | Path) -> Arena:
     """A shipped arena by name (`default`, `e1`, `e2`, `efsm`) or a JSON file a user wrote."""
-    path = Path(name_or_path)
-    if str(name_or_path) in SHIPPED_ARENAS:
-        text = resources.files("sim_backend").joinpath(f"arenas/{name_or_path}.json").read_text()
-        source = f"arena {name_or_path!r}"
-    elif path.suffix == ".json" or path.exists():
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ArenaError(f"cannot read arena file {path}: {exc}") from None
-        source = str(path)
-    else:
-        raise ArenaError(f"unknown arena {name_or_path!r}; shipped: {', '.join(SHIPPED_ARENAS)}, "
-                         "or a path to a JSON file")
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ArenaError(f"{source}: not valid JSON: {exc}") from None
+    data, source = read_named_json(name_or_path, package="sim_backend", folder="arenas",
+                                   shipped=SHIPPED_ARENAS, what="arena", error=ArenaError)
     return parse_arena(data, source)
 
 
