@@ -50,6 +50,11 @@ class EmulatorProcess:
     def output(self) -> str:
         return self.log.read_text(errors="replace")
 
+    def kill(self) -> None:
+        """SIGKILL: to the driver, like pulling the cable (the link is left dangling)."""
+        self.process.kill()
+        self.process.wait(5)
+
     def stop(self) -> int:
         """SIGTERM, then SIGKILL after 5 s; returns the exit code."""
         if self.process.poll() is None:

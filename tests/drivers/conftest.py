@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 from fake_khepera import FakeKhepera
-from sim_process import SimProcess, start_sim
+
+from tests.conftest import EmulatorProcess, start_emulator
 
 
 @pytest.fixture
@@ -22,8 +23,7 @@ def fake() -> Iterator[FakeKhepera]:
 
 
 @pytest.fixture
-def sim(tmp_path: Path) -> Iterator[SimProcess]:
-    process = start_sim(tmp_path / "khepera0", "--tcp", "127.0.0.1:0", "--camera",
-                        "127.0.0.1:0")
+def sim(tmp_path: Path) -> Iterator[EmulatorProcess]:
+    process = start_emulator(tmp_path, tcp=True, camera=True)
     yield process
     process.stop()

@@ -12,12 +12,12 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from sim_process import SimProcess, start_sim
 
 from controller.behaviours.base import ConstantSpeed
 from controller.loop import ControlLoop
 from drivers.base import ScaledClock, WallClock
 from drivers.serial import SerialRobot
+from tests.conftest import EmulatorProcess, start_emulator
 
 SPEED = 5.0
 
@@ -52,15 +52,15 @@ def test_serial_robot_keeps_wall_time_unless_given_a_clock() -> None:
 
 
 @pytest.fixture
-def fast_sim(tmp_path: Path) -> Iterator[SimProcess]:
-    process = start_sim(tmp_path / "khepera0", "--speed", f"{SPEED:g}")
+def fast_sim(tmp_path: Path) -> Iterator[EmulatorProcess]:
+    process = start_emulator(tmp_path, "--speed", f"{SPEED:g}")
     yield process
     process.stop()
 
 
 @pytest.mark.slow
 async def test_one_robot_second_at_speed_5_is_1000_pulses_in_a_fifth_of_a_second(
-        fast_sim: SimProcess) -> None:
+        fast_sim: EmulatorProcess) -> None:
     clock = ScaledClock(SPEED)
     async with SerialRobot(fast_sim.link, clock=clock) as robot:
         await robot.set_encoders(0, 0)
@@ -76,7 +76,7 @@ async def test_one_robot_second_at_speed_5_is_1000_pulses_in_a_fifth_of_a_second
 
 
 @pytest.mark.slow
-async def test_the_control_loop_period_is_robot_time(fast_sim: SimProcess) -> None:
+async def test_the_control_loop_period_is_robot_time(fast_sim: EmulatorProcess) -> None:
     async with SerialRobot(fast_sim.link) as probe:
         await probe.set_encoders(0, 0)
     clock = ScaledClock(SPEED)

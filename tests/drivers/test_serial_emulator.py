@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 import serial
 from fake_khepera import FakeKhepera, Fault
-from sim_process import SimProcess, start_sim
 from typer.testing import CliRunner
 
 from controller.cli import app
 from drivers import RobotDisconnected
 from drivers.camera import OpenCVCamera
 from drivers.serial import SerialRobot
+from tests.conftest import EmulatorProcess, start_emulator
 
 pytestmark = pytest.mark.slow
 
@@ -37,13 +37,13 @@ def read_speed_plainly(link: str) -> bytes:
 
 
 async def test_emulator_killed_mid_run_gives_disconnected_within_a_second(
-        sim: SimProcess) -> None:
+        sim: EmulatorProcess) -> None:
     async with SerialRobot(sim.link, timeout=2.0) as robot:
         loop = asyncio.create_task(control_loop(robot, 5))
         await asyncio.sleep(0.3)
         assert not loop.done()
         killed = time.monotonic()
-        os.kill(sim.proc.pid, signal.SIGKILL)
+        os.kill(sim.process.pid, signal.SIGKILL)
         with pytest.raises(RobotDisconnected, match=sim.link):
             await asyncio.wait_for(loop, 3.0)
         assert time.monotonic() - killed < 1.0  # well inside the 2 s reply timeout
@@ -51,7 +51,7 @@ async def test_emulator_killed_mid_run_gives_disconnected_within_a_second(
             await robot.read_proximity()
 
 
-async def test_cancelling_the_control_loop_leaves_the_robot_stopped(sim: SimProcess) -> None:
+async def test_cancelling_the_control_loop_leaves_the_robot_stopped(sim: EmulatorProcess) -> None:
     async def run() -> None:
         async with SerialRobot(sim.link) as robot:
             await robot.set_speed(10, 10)
@@ -70,8 +70,8 @@ async def test_cancelling_the_control_loop_leaves_the_robot_stopped(sim: SimProc
     assert await asyncio.to_thread(read_speed_plainly, sim.link) == b"e,0,0\r\n"
 
 
-async def test_pipelined_sense_over_tcp_reads_the_same_robot(sim: SimProcess) -> None:
-    async with SerialRobot(sim.endpoints["tcp"]) as robot:
+async def test_pipelined_sense_over_tcp_reads_the_same_robot(sim: EmulatorProcess) -> None:
+    async with SerialRobot(str(sim.tcp)) as robot:
         sensing = await robot.sense()
         assert len(sensing.proximity) == 8
         assert all(0 <= v <= 1023 for v in sensing.proximity)
@@ -79,14 +79,14 @@ async def test_pipelined_sense_over_tcp_reads_the_same_robot(sim: SimProcess) ->
         assert await robot.read_encoders() == (123, -456)
 
 
-async def test_camera_driver_reads_the_emulator_stream(sim: SimProcess) -> None:
-    async with OpenCVCamera(sim.endpoints["camera"], width=80, height=60) as camera:
+async def test_camera_driver_reads_the_emulator_stream(sim: EmulatorProcess) -> None:
+    async with OpenCVCamera(str(sim.camera_url), width=80, height=60) as camera:
         frame = await camera.grab()
     assert frame.shape == (60, 80, 3) and frame.dtype == np.uint8
     assert frame.std() > 5  # a rendered scene (walls, floor), not a blank frame
 
 
-def test_doctor_passes_on_the_emulator(sim: SimProcess) -> None:
+def test_doctor_passes_on_the_emulator(sim: EmulatorProcess) -> None:
     result = CliRunner().invoke(app, ["doctor", "--port", sim.link])
     assert result.exit_code == 0, result.output
     assert "BIOS 5.02" in result.output and "median" in result.output
@@ -118,14 +118,15 @@ def test_doctor_fails_on_a_missing_port() -> None:
     assert "cannot open /nonexistent/khepera" in result.output
 
 
-async def test_reopening_after_the_port_comes_back_works(sim: SimProcess) -> None:
+async def test_reopening_after_the_port_comes_back_works(sim: EmulatorProcess) -> None:
     robot = SerialRobot(sim.link)
     await robot.open()
     assert len(await robot.read_proximity()) == 8
     sim.kill()
     with pytest.raises(RobotDisconnected):
         await asyncio.wait_for(robot.read_proximity(), 2.0)
-    again = start_sim(Path(sim.link))  # the robot is plugged in again at the same path
+    # the robot is plugged in again at the same path
+    again = start_emulator(Path(sim.link).parent, name=Path(sim.link).name)
     try:
         await robot.close()
         await robot.open()
