@@ -169,7 +169,8 @@ def test_the_systemd_units_command_line_against_the_emulator(emulator: Emulator,
                 break
             time.sleep(0.05)
         service.send_signal(signal.SIGINT)
-        _, err = service.communicate(timeout=10)
+        # generous: a loaded 2-core CI machine takes seconds to tear a Python process down
+        _, err = service.communicate(timeout=30)
     finally:
         if service.poll() is None:
             service.kill()

@@ -94,7 +94,8 @@ async def test_telemetry_over_tls_with_a_password(broker_factory: Callable[..., 
                         break
         finally:
             run.send_signal(signal.SIGINT)
-            _, err = await asyncio.to_thread(run.communicate, timeout=10)
+            # generous: a loaded 2-core CI machine takes seconds to tear a Python process down
+            _, err = await asyncio.to_thread(run.communicate, timeout=30)
     assert seen["status"] == "online"
     assert json.loads(seen["state"])["behaviour"] == "braitenberg"
     assert len(json.loads(seen["sensors"])["proximity"]) == 8

@@ -1,5 +1,5 @@
 """`khepera demo --via-serial`'s exploration: `khepera sim --speed 8` + SerialRobot on a
-`ScaledClock(8)` sees what the in-process simulator sees, eight times faster than real time."""
+`ScaledClock` sees what the in-process simulator sees, faster than real time."""
 
 from __future__ import annotations
 
@@ -8,13 +8,17 @@ import time
 import numpy as np
 import pytest
 
-from controller.cli.demo import ARENA, SERIAL_SPEED, _serial, _serial_agent, _StepCount
+from controller.cli.demo import ARENA, _serial, _serial_agent, _StepCount
 from controller.cli.efsm import sim_truth
 from controller.efsm.agent import BranchingAgent
 from controller.efsm.explore import dataset_meta, explore, random_decider
 from controller.efsm.symbols import SymbolScheme
 
 BPS = 3
+# The demo runs at 8x; on a 2-core machine whose cores are both busy with other work that misses
+# ~7 % of deadlines (6.25 ms of wall time per control step), while 4x keeps every deadline.
+# The test checks the mechanism (ScaledClock matched to --speed), so it takes the margin.
+SERIAL_SPEED = 4.0
 
 
 async def _explore(agent: BranchingAgent, seed: int) -> tuple[list[str], list[float], int]:
@@ -42,5 +46,5 @@ async def test_serial_exploration_matches_the_in_process_one() -> None:
     assert got_symbols == symbols
     assert np.max(np.abs(np.subtract(got_d, d))) <= 0.02  # 70 mm of a 3.5 m d_max
     assert abs(got_steps - steps) <= 0.05 * steps
-    # Robot time passes 8x faster than wall time (plus the emulator's start-up).
+    # Robot time passes SERIAL_SPEED times faster than wall time (plus the emulator's start-up).
     assert wall < 0.05 * steps / SERIAL_SPEED * 1.5 + 15
