@@ -65,6 +65,7 @@ class CameraStream:
         self._new_frame = asyncio.Condition()
         self._server: asyncio.Server | None = None
         self._clients: set[asyncio.Task[None]] = set()
+        self._closing = False
 
     @property
     def url(self) -> str:
@@ -77,11 +78,13 @@ class CameraStream:
     async def close(self) -> None:
         if self._server is not None:
             self._server.close()
+            self._closing = True
             for task in list(self._clients):
                 task.cancel()
             await asyncio.gather(*self._clients, return_exceptions=True)
             await self._server.wait_closed()
             self._server = None
+            self._closing = False
 
     def publish(self, frame: npt.NDArray[np.uint8]) -> None:
         """Make `frame` (H×W×3 RGB) the current one and wake the stream clients."""
@@ -126,6 +129,11 @@ class CameraStream:
         except (TimeoutError, ConnectionError, asyncio.IncompleteReadError,
                 asyncio.LimitOverrunError) as exc:
             log.debug("camera client gone: %s", exc)
+        except asyncio.CancelledError:
+            # Our own close() ends the client: finish normally, because on Python 3.11
+            # asyncio's start_server callback logs a cancelled client task as an error.
+            if not self._closing:
+                raise
         finally:
             self._clients.discard(task)
             writer.close()

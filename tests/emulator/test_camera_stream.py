@@ -90,3 +90,20 @@ async def test_unknown_path_is_404(stream: CameraStream) -> None:
         await asyncio.to_thread(fetch, f"http://127.0.0.1:{stream.port}/video")
     with pytest.raises(urllib.error.HTTPError, match="503"):
         await asyncio.to_thread(fetch, f"http://127.0.0.1:{stream.port}/frame.png")
+
+
+async def test_closing_with_a_stream_client_connected_logs_no_error(
+        caplog: pytest.LogCaptureFixture) -> None:
+    server = CameraStream("127.0.0.1", 0)
+    await server.start()
+    server.publish(red_object_frame(300))
+    reader, writer = await asyncio.open_connection("127.0.0.1", server.port)
+    writer.write(b"GET /stream.mjpg HTTP/1.0\r\n\r\n")
+    # the stream's header: the client is being served
+    await asyncio.wait_for(reader.readuntil(b"\r\n\r\n"), 5)
+    with caplog.at_level("ERROR"):
+        await asyncio.wait_for(server.close(), 5)
+        await asyncio.sleep(0.05)  # asyncio reports a failed client task from a callback
+    assert [r for r in caplog.records if r.levelname == "ERROR"] == []
+    await asyncio.wait_for(reader.read(), 5)  # to the end: the server closed the connection
+    writer.close()
