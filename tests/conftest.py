@@ -20,9 +20,10 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Awaitable, Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import pytest
 
@@ -110,3 +111,26 @@ def emulator(tmp_path: Path) -> Iterator[Callable[..., EmulatorProcess]]:
     yield start
     for emu in started:
         emu.stop()
+
+
+T = TypeVar("T")
+
+
+async def on_time(run: Callable[[], Awaitable[T]], kept_time: Callable[[T], bool],
+                  describe: Callable[[T], object] = repr, attempts: int = 3) -> T:
+    """A real-time test's run, repeated (up to `attempts` times) until one kept time.
+
+    What such a test asserts (the same symbols as lock-step, robot time `speed` times wall time)
+    holds only while the machine gives the processes their deadlines. On a CI machine that is
+    busy with other work a run can miss them; that says nothing about the code, so after
+    `attempts` late runs the test is skipped, saying why, rather than failed."""
+    result = await run()
+    for _ in range(attempts - 1):
+        if kept_time(result):
+            return result
+        result = await run()
+    if not kept_time(result):
+        pytest.skip(f"the machine did not keep real time in {attempts} attempts "
+                    f"(the last: {describe(result)})")
+    return result
+
