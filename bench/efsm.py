@@ -2,6 +2,8 @@
 
 Run: .venv/bin/python bench/efsm.py [--iterations 5000] [--points 87]
 Data: an exploration of the chapter-like hand-written EFSM (controller.efsm.graph).
+The Elman line is the default training (`TrainConfig`: 8 members, the best 3 carried on from
+20 % of the run, one kept); "elman ×1" is a single network (members=1) for comparison.
 """
 
 from __future__ import annotations
@@ -31,14 +33,18 @@ def main() -> None:
     data = g.walk(args.points, np.random.default_rng(1), noise_s=0.03, noise_d=0.02)
     history, current = data.inputs()[:20], data.inputs()[20, :4]
     programs = all_programs(5)
-    for kind, hidden, iters in (("elman", 8, args.iterations), ("gru", 4, args.iterations)):
-        model = make_model(kind, 3, hidden, seed=0)
-        fit = train(model, data, TrainConfig(iterations=iters))
+    runs = (("elman", 8, TrainConfig(iterations=args.iterations)),
+            ("elman ×1", 8, TrainConfig(iterations=args.iterations, members=1, keep=1)),
+            ("gru", 4, TrainConfig(iterations=args.iterations)))
+    for name, hidden, config in runs:
+        model = make_model(name.split()[0], 3, hidden, seed=0)
+        fit = train(model, data, config)
         t0 = time.perf_counter()
         for _ in range(args.repeats):
             rollout_programs(model, history, current, programs)
         ms = (time.perf_counter() - t0) / args.repeats * 1e3
-        print(f"{kind:6s} hidden={hidden}: train {iters} iterations on {args.points} BPs "
+        print(f"{name:8s} hidden={hidden}: train {config.iterations} iterations on "
+              f"{args.points} BPs "
               f"{fit.seconds:.2f} s (train mse {fit.mse:.4f}); predict 32 programs × 5 "
               f"(context from 20 BPs) {ms:.2f} ms")
     table = LookupTable(g.scheme).fit(data)

@@ -123,6 +123,8 @@ def train_cmd(
     kind: Annotated[str, typer.Option(help="elman | gru")] = "elman",
     seed: Annotated[int, typer.Option()] = 0,
     min_gap: Annotated[float, typer.Option(help="re-observation gap, normalised d")] = 0.1,
+    members: Annotated[int, typer.Option(min=1, help="Elman: networks trained from different "
+                                         "seeds, the best in closed loop kept")] = 8,
 ) -> None:
     """Preprocess (drop re-observations) and train by batch gradient descent on the MSE."""
     from controller.efsm.dataset import DatasetError, load_dataset
@@ -136,10 +138,20 @@ def train_cmd(
         raise typer.BadParameter(str(e)) from None
     clean, report = drop_reobservations(dataset, min_gap)
     typer.echo(f"preprocessing: {report.before} → {report.after} branching points")
-    fit = train(model, clean, TrainConfig(iterations=iterations, seed=seed), progress=True)
+    try:
+        config = TrainConfig(iterations=iterations, seed=seed, members=members,
+                             keep=min(members, TrainConfig.keep))
+    except ValueError as e:
+        raise typer.BadParameter(str(e)) from None
+    fit = train(model, clean, config, progress=True)
     save_model(model, out, clean, {"train_mse": fit.mse, "seconds": fit.seconds,
-                                   "iterations": iterations})
-    typer.echo(f"trained {kind} in {fit.seconds:.1f} s, training MSE {fit.mse:.4f} → {out}")
+                                   "iterations": iterations, "members": len(fit.member_seeds),
+                                   "selected": fit.selected})
+    score = fit.closed_loop[fit.selected] if fit.closed_loop else None
+    chosen = "" if score is None else f", member {fit.selected} of {len(fit.member_seeds)} " \
+        f"(closed-loop training MSE {score:.4f})"
+    typer.echo(f"trained {kind} in {fit.seconds:.1f} s, training MSE {fit.mse:.4f}{chosen} → "
+               f"{out}")
 
 
 @efsm_app.command("evaluate")

@@ -60,6 +60,16 @@ class SymbolScheme:
             return self.short(i, reached=False)
         return UNCLEAR
 
+    def clear(self, s: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """Vectorised `symbol(row) != UNCLEAR` over an array (..., n_s), shape (...)."""
+        v = np.asarray(s, dtype=np.float64)
+        top = v.max(axis=-1)
+        second = np.sort(v, axis=-1)[..., -2] if v.shape[-1] > 1 else np.full(top.shape, -np.inf)
+        near = (np.abs(top - self.reached) <= self.tolerance) | \
+            (np.abs(top - self.observed) <= self.tolerance)
+        out: npt.NDArray[np.bool_] = ~(second > top - self.tolerance) & near
+        return out
+
     def symbols(self, s: npt.ArrayLike) -> npt.NDArray[np.str_]:
         """Symbols of an array (..., n_s) of sensory vectors, shape (...)."""
         arr = np.asarray(s, dtype=np.float64)

@@ -6,13 +6,24 @@ import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
+import numpy as np
 import torch
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from torch import Tensor, nn
 
 from controller.efsm.dataset import EfsmDataset
 from controller.efsm.elman import ElmanConfig, ElmanNet
+from controller.efsm.ensemble import (
+    ElmanStack,
+    FloatArray,
+    StackTrainer,
+    closed_loop_loss,
+    member_seed,
+    unclear_rate,
+)
+from controller.efsm.forecaster import IntArray
 from controller.efsm.gru import GruConfig, GruNet
+from controller.efsm.symbols import SymbolScheme
 
 DTYPE = torch.float64
 
@@ -38,6 +49,30 @@ class TrainConfig:
     learns to tolerate its own imperfect predictions fed back in closed loop (efsm arena,
     trained on seed 1, held-out seeds 101/102: symbol accuracy at horizon 4 0.82/0.88 with
     σ = 0.05, 0.88/0.93 with σ = 0.1).
+    members, keep, select_at, select_horizon (Elman only): what one network learns depends
+    strongly on its initialisation — efsm arena, 24 initialisations trained on the same 101
+    BPs: mean held-out symbol accuracy (h1–h4, held-out seeds 1, 101..105) 0.65–0.95, one in
+    five below 0.85. So `members` networks start from different seeds (member 0 is the model
+    passed in); after `select_at` × iterations only the best `keep` go on, and at the end the
+    best one is the model. "Best" is judged closed loop on the training sequence, from every
+    BP with the context of everything before it, `select_horizon` BPs ahead: first the share
+    of all 2^select_horizon programs' predictions that name no output symbol (`unclear_rate`:
+    certainly wrong, and it covers decisions the run never took), then the MSE over the
+    decisions really taken (`closed_loop_loss`). Rank correlation with held-out accuracy over
+    16 initialisations: −0.57/−0.64 for the unclear share, −0.02/−0.52 for that MSE (training
+    seeds 0/1). Members never interact, so the model is exactly the network its seeds give
+    trained alone. Cost: members × select_at + keep × (1 − select_at) single trainings (the
+    arithmetic is elementwise, batching members saves only Python overhead): 8, 4, 0.1 cost
+    4.4 and took ~8 s here. Over torch seeds 0–5 × exploration seeds 0/1 the mean held-out
+    accuracy went from 0.735–0.952 (one network) to 0.882–0.952, the worst seed-and-horizon
+    from 0.57 to 0.77 (bench/RESULTS.md). Measured and rejected (mean held-out accuracy of 8
+    initialisations, exploration seed 0 / 1, against 0.87 / 0.86 for this configuration with
+    one member): a free-running multi-step term in the loss (0.76: lower closed-loop training
+    error, worse held-out), 12 hidden units (0.84 / 0.88), 16 (0.88 / 0.90; not tried with the
+    selection), weight decay 1e-4 (0.85), lr 0.003 / 0.02 (0.83 / 0.88), selecting on a
+    held-out last fifth of the run (the network lacks that fifth); σ = 0.2 with the selection
+    (0.90 / 0.89 against 0.92 / 0.92, 6 torch seeds); averaging the members' predictions
+    (no better than the selected member).
     """
 
     iterations: int = 5000
@@ -46,11 +81,18 @@ class TrainConfig:
     window: int | None = 8
     input_noise: float = 0.1
     seed: int = 0
+    members: int = 8
+    keep: int = 4
+    select_at: float = 0.1
+    select_horizon: int = 5
 
     def __post_init__(self) -> None:
         if self.iterations < 1 or self.learning_rate <= 0 or self.weight_decay < 0 or \
                 self.input_noise < 0 or (self.window is not None and self.window < 1):
             raise ValueError(f"bad training configuration: {self}")
+        if self.members < 1 or not 1 <= self.keep <= self.members or \
+                not 0.0 <= self.select_at <= 1.0 or self.select_horizon < 1:
+            raise ValueError(f"bad member selection: {self}")
 
 
 @dataclass
@@ -58,7 +100,15 @@ class TrainResult:
     mse: float  # final one-step (teacher-forced) MSE on the training sequence
     seconds: float
     iterations: int
-    losses: list[float] = field(default_factory=list)  # every 100 iterations
+    losses: list[float] = field(default_factory=list)  # every 100 iterations (of the model)
+    selected: int = 0  # which member became the model (Elman)
+    member_seeds: list[int] = field(default_factory=list)
+    #: closed-loop training loss of each member when it was dropped or at the end (None: no
+    #: closed-loop loss computed, e.g. a GRU)
+    closed_loop: list[float | None] = field(default_factory=list)
+    #: share of unclear closed-loop outputs over all programs, same moments (see `unclear_rate`)
+    unclear: list[float | None] = field(default_factory=list)
+    survivors: list[int] = field(default_factory=list)  # members trained to the end
 
 
 def make_model(kind: str, n_s: int, hidden: int, seed: int) -> ElmanNet | GruNet:
@@ -78,8 +128,88 @@ def windows(x: Tensor, y: Tensor, window: int | None) -> tuple[Tensor, Tensor]:
     return x[idx], y[idx]
 
 
+def _bar(kind: str, progress: bool) -> Progress:
+    return Progress(TextColumn(f"training {kind}"), BarColumn(),
+                    TextColumn("{task.completed}/{task.total} mse {task.fields[mse]:.4f}"),
+                    TimeRemainingColumn(), disable=not progress, transient=True)
+
+
+def one_step_mse(model: nn.Module, data: EfsmDataset) -> float:
+    """The reported training MSE: teacher-forced over the unbroken sequence, no noise."""
+    x_np, y_np = data.training_pairs()
+    with torch.no_grad():
+        pred = model.sequence(torch.as_tensor(x_np, dtype=DTYPE))  # type: ignore[operator]
+        return float(torch.mean((pred - torch.as_tensor(y_np, dtype=DTYPE)) ** 2))
+
+
 def train(model: nn.Module, data: EfsmDataset, config: TrainConfig = TrainConfig(),
           progress: bool = False) -> TrainResult:
+    """Train `model` in place. An Elman network is member 0 of the ensemble (its own initial
+    weights); the chosen member's weights are written back into it."""
+    if isinstance(model, ElmanNet):
+        return _train_elman(model, data, config, progress)
+    return _train_torch(model, data, config, progress)
+
+
+def _train_elman(model: ElmanNet, data: EfsmDataset, config: TrainConfig,
+                 progress: bool) -> TrainResult:
+    x_np, y_np = data.training_pairs()
+    xw, yw = windows(torch.as_tensor(x_np, dtype=DTYPE), torch.as_tensor(y_np, dtype=DTYPE),
+                     config.window)
+    seeds = [member_seed(config.seed, k) for k in range(config.members)]
+    nets = [model] + [ElmanNet(model.config, torch.Generator().manual_seed(s))
+                      for s in seeds[1:]]
+    noise = np.zeros(xw.shape[-1])
+    noise[: data.n_s + 1] = config.input_noise  # the decision stays exact
+    trainer = StackTrainer(ElmanStack.from_nets(nets), xw.numpy(), yw.numpy(),
+                           config.iterations, config.learning_rate, noise,
+                           [np.random.default_rng([config.seed, k]) for k in range(config.members)],
+                           weight_decay=config.weight_decay)
+    full = data.inputs()
+    clear = SymbolScheme.from_meta(data.meta).clear
+    alive = list(range(config.members))
+    closed: list[float | None] = [None] * config.members
+    unclear: list[float | None] = [None] * config.members
+
+    def ranking() -> IntArray:
+        """Current members, best first: fewest unclear outputs, then closed-loop MSE."""
+        cl = closed_loop_loss(trainer.stack, full, config.select_horizon)
+        un = unclear_rate(trainer.stack, full, clear, config.select_horizon)
+        for j, k in enumerate(alive):
+            closed[k], unclear[k] = float(cl[j]), float(un[j])
+        return np.lexsort((cl, un))
+
+    cut = min(config.iterations, round(config.iterations * config.select_at))
+    if config.keep == config.members or cut == 0:
+        cut = config.iterations  # nothing to drop on the way
+    losses: list[float] = []
+    t0 = time.perf_counter()
+    with _bar(model.kind, progress) as bar:
+        task = bar.add_task("train", total=config.iterations, mse=float("nan"))
+
+        def tick(it: int, loss: FloatArray) -> None:
+            if it % 100 == 0:
+                losses.append(float(loss.min()))
+                bar.update(task, completed=it, mse=losses[-1])
+
+        trainer.run(cut, tick)
+        if cut < config.iterations:
+            survivors = sorted(int(j) for j in ranking()[: config.keep])
+            alive = [alive[j] for j in survivors]
+            trainer.keep(survivors)
+            trainer.run(config.iterations - cut, tick)
+        chosen = int(ranking()[0])
+        trainer.stack.write_into(model, chosen)
+        bar.update(task, completed=config.iterations)
+    seconds = time.perf_counter() - t0
+    return TrainResult(mse=one_step_mse(model, data), seconds=seconds,
+                       iterations=config.iterations, losses=losses, selected=alive[chosen],
+                       member_seeds=seeds, closed_loop=closed, unclear=unclear,
+                       survivors=alive)
+
+
+def _train_torch(model: nn.Module, data: EfsmDataset, config: TrainConfig,
+                 progress: bool) -> TrainResult:
     x_np, y_np = data.training_pairs()
     x, y = windows(torch.as_tensor(x_np, dtype=DTYPE), torch.as_tensor(y_np, dtype=DTYPE),
                    config.window)
@@ -91,9 +221,7 @@ def train(model: nn.Module, data: EfsmDataset, config: TrainConfig = TrainConfig
     decay_at = int(config.iterations * 0.8)
     losses: list[float] = []
     t0 = time.perf_counter()
-    with Progress(TextColumn(f"training {getattr(model, 'kind', 'model')}"), BarColumn(),
-                  TextColumn("{task.completed}/{task.total} mse {task.fields[mse]:.4f}"),
-                  TimeRemainingColumn(), disable=not progress, transient=True) as bar:
+    with _bar(getattr(model, "kind", "model"), progress) as bar:
         task = bar.add_task("train", total=config.iterations, mse=float("nan"))
         for it in range(config.iterations):
             if it == decay_at:
@@ -110,7 +238,5 @@ def train(model: nn.Module, data: EfsmDataset, config: TrainConfig = TrainConfig
                 bar.update(task, completed=it, mse=losses[-1])
         bar.update(task, completed=config.iterations)
     seconds = time.perf_counter() - t0
-    with torch.no_grad():  # the reported training MSE: the unbroken sequence, no noise
-        mse = float(torch.mean((model.sequence(torch.as_tensor(x_np, dtype=DTYPE))  # type: ignore[operator]
-                                - torch.as_tensor(y_np, dtype=DTYPE)) ** 2))
-    return TrainResult(mse=mse, seconds=seconds, iterations=config.iterations, losses=losses)
+    return TrainResult(mse=one_step_mse(model, data), seconds=seconds,
+                       iterations=config.iterations, losses=losses)

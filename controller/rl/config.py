@@ -6,8 +6,18 @@ The chapter's values are the defaults. Where the chapter is silent these are our
 - module C sees the 8 normalised proximity values × `ps_input_scale` (2: with σ = 0.5 a
   Gaussian then spans a quarter of the sensor range, 10 units of distance; at 1 the whole
   reachable input space holds ~20 Gaussians and the robot mostly spins), module A the 8 colour
-  sectors cs × `cs_input_scale` (1: at 0.4 all of A's input space fits in ~6 Gaussians, too few
-  to tell "red ahead, far" from "red ahead, touching"); either may be given "both";
+  sectors as `cs_input_scale` · ln(1 + cs / `cs_log_ref`) (`cs_input` = "log", scale 1, ref 0.1).
+  cs ∝ 1/distance, so red 50–140 units away gives cs ≤ 0.3 per sector: with the linear input
+  (scale · cs) every such view lies within the θ_a reach (1.07 input units) of the Gaussian at
+  "no red", ABA-F never allocates there and A cannot learn to turn towards far red (E1, where
+  the one red object is mostly seen from afar, was 1.7× Braitenberg). The log input spreads
+  equal distance ratios evenly; either module may be given "both";
+- module A also learns the left-right mirror image of every exploration step
+  (`mirror_transitions`; sensors mirrored, left ↔ right): the robot, its sensors and the costs
+  are symmetric, so the mirrored step is as real as the observed one, and it doubles A's few
+  observations of red (E1 seed 0 sees red in 628 of the 5,500 random steps, close in 5).
+  Module C (thousands of wall observations) learns only the observed step: mirroring it too
+  made the E2 robot spin in place next to an object;
 - greedy never reverses a turn on the next step (`commit_turns`), against left-right dithering;
 - a collision, for learning, is a forward step that ends with a normalised proximity ≥
   `collision_threshold` on one of `collision_sensors` (the ones facing forward or sideways;
@@ -18,11 +28,14 @@ The chapter's values are the defaults. Where the chapter is silent these are our
   `a_collision_cost` per collision, charged only where A is active (Σcs ≥ `act_a_min_sum` after
   the step): A alone pulls the robot towards red, so A must learn that driving into the red
   object costs, while bumps into walls it cannot see (cs ≈ 0) would only blur its Q;
-- act_A = `act_a_gain` · Σcs · weariness factor where Σcs ≥ 0.1 ("proportional to Σcs").
-  Q_A's spread between actions grows with cs as well (≈ 3 next to a red object against Q_C's
-  ≈ 0.9 between forward and a turn next to an obstacle), so the gain 0.05 keeps
-  act_A · ΔQ_A below act_C · ΔQ_C within the collision margin (act_A ≤ 0.3 at Σcs = 6) while it
-  still exceeds act_C = 0.01 in open space, where A steers towards red;
+- act_A = min(`act_a_gain` · Σcs, `act_a_max`) · weariness factor where Σcs ≥ 0.1
+  ("proportional to Σcs", up to a ceiling), gain 0.2, ceiling 0.15. In open space act_C is
+  0.01 and Q_C prefers forward by the turn cost (0.1), so act_A · ΔQ_A must exceed 0.001: at
+  gain 0.05 red seen at Σcs ≈ 0.15 (80 units away) gave act_A ≈ 0.007 and C's forward won even
+  where Q_A preferred the turn towards red by 0.13. Next to a red object Q_A's spread grows
+  with cs (≈ 3–8 at contact against Q_C's ≈ 0.9 between forward and a turn), so without the
+  ceiling A drives into the object (gain 0.2 uncapped: 4 world contacts / 1000 steps in E2);
+  the ceiling (reached at Σcs = 0.75) keeps act_A · ΔQ_A near C's within the collision margin;
 - evaluation counts a contact the robot can sense (`contact_threshold`, 0.97: an obstacle within
   11.2 units of the centre, the body radius being 10) and, in simulation, the world's contacts;
 - cs comes from the camera: 8 column sectors of the red mask, `cs_per_pixel` · red pixels,
@@ -40,6 +53,7 @@ from controller.rl.rbf import ABAFParams
 from controller.rl.weariness import WearinessParams
 
 Inputs = Literal["proximity", "colour", "both"]
+ColourInput = Literal["linear", "log"]
 
 
 class RLConfig(BaseModel):
@@ -68,14 +82,21 @@ class RLConfig(BaseModel):
     proximity_active: float = Field(0.05, ge=0, le=1, description="normalised reading")
     act_c_idle: float = Field(0.01, gt=0)
     act_a_min_sum: float = Field(0.1, ge=0)
-    act_a_gain: float = Field(0.05, gt=0, description="act_A per unit of Σcs")
+    act_a_gain: float = Field(0.2, gt=0, description="act_A per unit of Σcs")
+    act_a_max: float | None = Field(0.15, gt=0, description="ceiling of act_A before the "
+                                    "weariness factor (None: none)")
     # greedy choice (ours): never reverse a turn on the very next step; a reactive greedy policy
     # otherwise dithers left-right-left where two neighbouring states prefer opposite turns
     commit_turns: bool = True
     # inputs and sensing (ours)
     c_inputs: Inputs = "proximity"
     a_inputs: Inputs = "colour"
+    cs_input: ColourInput = Field("log", description="cs → network input: scale · cs or "
+                                  "scale · ln(1 + cs / cs_log_ref)")
     cs_input_scale: float = Field(1.0, gt=0, description="cs → network input")
+    cs_log_ref: float = Field(0.1, gt=0, description="cs where the log input bends")
+    mirror_transitions: bool = Field(True, description="module A also learns each exploration "
+                                     "step's left-right mirror image")
     ps_input_scale: float = Field(2.0, gt=0, description="normalised proximity → network input")
     collision_threshold: float = Field(0.8, gt=0, le=1, description="learning's collision margin")
     collision_sensors: tuple[int, ...] = Field((0, 1, 2, 3, 4, 5), min_length=1,
@@ -94,6 +115,10 @@ class RLConfig(BaseModel):
         bad = [i for i in self.collision_sensors if not 0 <= i < 8]
         if bad:
             raise ValueError(f"collision_sensors must be proximity indices 0..7, got {bad}")
+        mirror = {5 - i if i < 6 else 13 - i for i in self.collision_sensors}
+        if self.mirror_transitions and mirror != set(self.collision_sensors):
+            raise ValueError("mirror_transitions needs left-right symmetric collision_sensors, "
+                             f"got {self.collision_sensors}")
         return self
 
     def abaf(self) -> ABAFParams:

@@ -21,7 +21,7 @@ from controller.rl.config import RLConfig
 from controller.rl.policy import ModularPolicy
 
 FORMAT = "khepera-rl-model"
-VERSION = 1
+VERSION = 2  # 2: RLConfig gained cs_input, act_a_max, mirror_transitions (new defaults)
 _ARRAYS = ("c_centres", "c_weights", "a_centres", "a_weights")
 
 

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.rl.actions import N_ACTIONS
-from controller.rl.config import Inputs, RLConfig
+from controller.rl.actions import N_ACTIONS, Action
+from controller.rl.config import ColourInput, Inputs, RLConfig
 from controller.rl.costs import bumped, is_turn, red_cost
 from controller.rl.rbf import RBFNetwork, Update
 from controller.rl.sensing import N_PROXIMITY, N_SECTORS, FloatArray, Observation
@@ -22,12 +22,33 @@ def n_inputs(inputs: Inputs) -> int:
     return {"proximity": N_PROXIMITY, "colour": N_SECTORS, "both": N_PROXIMITY + N_SECTORS}[inputs]
 
 
-def module_input(obs: Observation, inputs: Inputs, ps_scale: float, cs_scale: float) -> FloatArray:
+#: proximity indices of the left-right mirror image (PROTOCOL.md order: 0 left … 5 right, 6-7 rear)
+MIRROR_PROXIMITY = np.array([5, 4, 3, 2, 1, 0, 7, 6])
+#: the action of the mirror image: left ↔ right, forward stays
+MIRROR_ACTION = {Action.LEFT: Action.RIGHT, Action.FORWARD: Action.FORWARD,
+                 Action.RIGHT: Action.LEFT}
+
+
+def mirrored(obs: Observation) -> Observation:
+    """What the robot would sense in the left-right mirror image of its surroundings."""
+    return Observation(obs.proximity[MIRROR_PROXIMITY], obs.cs[::-1].copy())
+
+
+def colour_input(cs: FloatArray, transform: ColourInput, scale: float, ref: float) -> FloatArray:
+    """cs → module input: `scale · cs`, or `scale · ln(1 + cs / ref)` (see `RLConfig`)."""
+    if transform == "linear":
+        return cs * scale
+    return np.log1p(cs / ref) * scale
+
+
+def module_input(obs: Observation, inputs: Inputs, ps_scale: float, cs_scale: float,
+                 cs_transform: ColourInput = "linear", cs_ref: float = 0.1) -> FloatArray:
     if inputs == "proximity":
         return obs.proximity * ps_scale
+    colour = colour_input(obs.cs, cs_transform, cs_scale, cs_ref)
     if inputs == "colour":
-        return obs.cs * cs_scale
-    return np.concatenate([obs.proximity * ps_scale, obs.cs * cs_scale])
+        return colour
+    return np.concatenate([obs.proximity * ps_scale, colour])
 
 
 @dataclass(frozen=True)
@@ -70,20 +91,39 @@ class ModularPolicy:
         return red_cost(obs_next.cs) + turn + hit
 
     # --- learning (exploration) ---------------------------------------------------------
+    def _input(self, obs: Observation, inputs: Inputs) -> FloatArray:
+        cfg = self.config
+        return module_input(obs, inputs, cfg.ps_input_scale, cfg.cs_input_scale,
+                            cfg.cs_input, cfg.cs_log_ref)
+
     def x_c(self, obs: Observation) -> FloatArray:
-        return module_input(obs, self.config.c_inputs, self.config.ps_input_scale,
-                            self.config.cs_input_scale)
+        return self._input(obs, self.config.c_inputs)
 
     def x_a(self, obs: Observation) -> FloatArray:
-        return module_input(obs, self.config.a_inputs, self.config.ps_input_scale,
-                            self.config.cs_input_scale)
+        return self._input(obs, self.config.a_inputs)
 
-    def learn(self, obs: Observation, action: int, obs_next: Observation) -> tuple[Update, Update]:
+    def _learn_one(self, obs: Observation, action: int, obs_next: Observation,
+                   ) -> tuple[Update, Update]:
         uc = self.net_c.learn(self.x_c(obs), action, self.cost_c(action, obs_next),
                               self.x_c(obs_next))
         ua = self.net_a.learn(self.x_a(obs), action, self.cost_a(action, obs_next),
                               self.x_a(obs_next))
         return uc, ua
+
+    def learn(self, obs: Observation, action: int, obs_next: Observation) -> tuple[Update, Update]:
+        """Both modules learn the transition; with `mirror_transitions` A also its mirror image.
+
+        The robot, its sensors and the costs are left-right symmetric, so the mirrored
+        transition (sensors mirrored, left ↔ right) is as real as the observed one; it doubles
+        A's few observations of red. C, with plenty of wall observations, learns only the
+        observed one (see `RLConfig`). Returns the updates of the observed transition.
+        """
+        out = self._learn_one(obs, action, obs_next)
+        if self.config.mirror_transitions:
+            m, m_next, m_action = mirrored(obs), mirrored(obs_next), MIRROR_ACTION[Action(action)]
+            self.net_a.learn(self.x_a(m), m_action, self.cost_a(m_action, m_next),
+                             self.x_a(m_next))
+        return out
 
     # --- exploitation -------------------------------------------------------------------
     def act_c(self, obs: Observation) -> float:
@@ -93,7 +133,10 @@ class ModularPolicy:
     def act_a(self, sum_cs: float, factor: float) -> float:
         if sum_cs < self.config.act_a_min_sum:
             return 0.0
-        return self.config.act_a_gain * sum_cs * factor
+        act = self.config.act_a_gain * sum_cs
+        if self.config.act_a_max is not None:
+            act = min(act, self.config.act_a_max)
+        return act * factor
 
     def reset(self) -> None:
         self.weariness.reset()

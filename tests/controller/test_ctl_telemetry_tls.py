@@ -94,8 +94,13 @@ async def test_telemetry_over_tls_with_a_password(broker_factory: Callable[..., 
                         break
         finally:
             run.send_signal(signal.SIGINT)
-            # generous: a loaded 2-core CI machine takes seconds to tear a Python process down
-            _, err = await asyncio.to_thread(run.communicate, timeout=30)
+            try:
+                # generous: a loaded 2-core CI machine takes seconds to tear a Python process down
+                _, err = await asyncio.to_thread(run.communicate, timeout=30)
+            finally:
+                if run.poll() is None:  # never leave a controller running after the test
+                    run.kill()
+                    run.wait()
     assert seen["status"] == "online"
     assert json.loads(seen["state"])["behaviour"] == "braitenberg"
     assert len(json.loads(seen["sensors"])["proximity"]) == 8

@@ -48,12 +48,13 @@ def test_joint_q_and_greedy_minimum() -> None:
     policy = ModularPolicy(RLConfig())
     policy.net_c.load_state(np.zeros((1, 8)), np.array([[0.1], [0.9], [0.1]]))
     policy.net_a.load_state(np.zeros((1, 8)), np.array([[-0.2], [-1.0], [0.0]]))
-    near = Observation(np.full(8, 0.5), np.full(8, 0.25))  # act_C = 1, Σcs = 2 → act_A = 0.1
+    # act_C = 1; Σcs = 2 → act_A = min(0.2 · 2, 0.15), the ceiling
+    near = Observation(np.full(8, 0.5), np.full(8, 0.25))
     d = policy.decide(near)
-    assert d.act_a == pytest.approx(0.05 * 2.0)
-    np.testing.assert_allclose(d.q, [0.1 - 0.02, 0.9 - 0.1, 0.1])
+    assert d.act_a == pytest.approx(0.15)
+    np.testing.assert_allclose(d.q, [0.1 - 0.03, 0.9 - 0.15, 0.1])
     assert d.action == Action.LEFT  # C's dislike of forward here outweighs A's pull
-    policy = ModularPolicy(RLConfig(act_a_gain=1.0))
+    policy = ModularPolicy(RLConfig(act_a_gain=1.0, act_a_max=None))
     policy.net_c.load_state(np.zeros((1, 8)), np.array([[0.1], [0.9], [0.1]]))
     policy.net_a.load_state(np.zeros((1, 8)), np.array([[-0.2], [-1.0], [0.0]]))
     d = policy.decide(near)  # act_A = 2

@@ -64,6 +64,7 @@ def test_activations_follow_the_chapter() -> None:
     assert policy.act_c(obs(0.0, 0.0)) == 0.01
     assert policy.act_c(obs(0.3, 0.0)) == 1.0
     assert policy.act_a(0.05, 1.0) == 0.0  # Σcs < 0.1: module A is off
-    assert policy.act_a(1.5, 1.0) == pytest.approx(0.05 * 1.5)  # proportional to Σcs
-    assert policy.act_a(3.0, 1.0) == pytest.approx(2 * policy.act_a(1.5, 1.0))
-    assert policy.act_a(1.5, 0.5) == pytest.approx(0.05 * 0.75)  # scaled by weariness
+    assert policy.act_a(0.3, 1.0) == pytest.approx(0.2 * 0.3)  # proportional to Σcs
+    assert policy.act_a(0.6, 1.0) == pytest.approx(2 * policy.act_a(0.3, 1.0))
+    assert policy.act_a(3.0, 1.0) == pytest.approx(0.15)  # up to the ceiling act_a_max
+    assert policy.act_a(0.3, 0.5) == pytest.approx(0.2 * 0.15)  # scaled by weariness
