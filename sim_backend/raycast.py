@@ -124,6 +124,7 @@ class Geometry:
         self._basis = self._item_basis()
         self._circle_r2 = np.concatenate([[-1.0], self.circ_r2])[:, None]  # the zero row misses
         self._identity = _pose_terms(0.0, 0.0, 0.0)
+        self._scratch: tuple[tuple[int, int, int], FloatArray, npt.NDArray[np.bool_]] | None = None
 
     def _item_basis(self) -> FloatArray:
         """B of shape (N_POSE, M · N_FEATURES): item rows = (pose terms @ B).reshape(M, F).
@@ -183,28 +184,41 @@ class Geometry:
         return self.hits(product(self.items_at(self._identity), features), np.arange(len(ox)))
 
     def hits(self, y: FloatArray, ar: IntArray) -> RayHits:
-        """Nearest hits from the (M, R) products of item rows and ray feature columns."""
+        """Nearest hits from the (M, R) products of item rows and ray feature columns.
+
+        The wall and the circle distances go into one (2, K, R) array (K rows per kind, the
+        shorter block padded with rows that never hit), so that one `where`, one `argmin` and
+        one `min` pick both nearest items: at ~1 µs a call, fewer calls is what is faster."""
         w1 = self.n_walls + 1
-        depth = np.empty((2, len(ar)))
-        index = np.empty((2, len(ar)), dtype=np.intp)
+        o1 = (y.shape[0] - 4 * w1) // 2
+        n = len(ar)
+        dist, valid = self._buffers(w1, o1, n)
         with np.errstate(divide="ignore", invalid="ignore"):
             # |s − ½| <= ½ is 0 <= s <= 1, and NaN and ±inf
             # (parallel rays, the zero rows) compare false
             den = y[:w1]
-            t = y[w1:2 * w1] / den
-            t = np.where((t >= 0.0) & (np.abs(y[2 * w1:3 * w1] / den) <= 0.5), t, np.inf)
-            t.argmin(0, out=index[0])
-            depth[0] = t[index[0], ar]
-            incidence = np.abs(y[3 * w1:4 * w1][index[0], ar])
-            o1 = (y.shape[0] - 4 * w1) // 2
+            t = np.divide(y[w1:2 * w1], den, out=dist[0, :w1])
+            np.logical_and(t >= 0.0, np.abs(y[2 * w1:3 * w1] / den) <= 0.5, out=valid[0, :w1])
             b, perp = y[4 * w1:4 * w1 + o1], y[4 * w1 + o1:]
             root = np.sqrt(self._circle_r2 - perp * perp)  # NaN where the ray misses
             # entry point, or 0 when the ray starts inside (its exit is still ahead)
-            tc = np.where(b + root >= 0.0, np.maximum(b - root, 0.0), np.inf)
-            tc.argmin(0, out=index[1])
-            depth[1] = tc[index[1], ar]
+            np.greater_equal(b + root, 0.0, out=valid[1, :o1])
+            np.maximum(b - root, 0.0, out=dist[1, :o1])
+            nearest = np.where(valid, dist, np.inf)
+        index = nearest.argmin(1)  # (2, R); the zero rows (index 0) where nothing is hit
+        depth = nearest.min(1)
+        incidence = np.abs(y[3 * w1:4 * w1][index[0], ar])
         index -= 1  # the zero rows: −1, nothing hit
         return RayHits(depth, index, depth[1] < depth[0], incidence)
+
+    def _buffers(self, w1: int, o1: int, n: int) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+        """Scratch (2, K, R) arrays of distances and validity, reused from call to call (their
+        padding rows stay invalid); the hits returned never share memory with them."""
+        key = (w1, o1, n)
+        if self._scratch is None or self._scratch[0] != key:
+            dist = np.zeros((2, max(w1, o1), n))
+            self._scratch = (key, dist, np.zeros(dist.shape, dtype=bool))
+        return self._scratch[1], self._scratch[2]
 
 
 def product(items: FloatArray, features: FloatArray) -> FloatArray:

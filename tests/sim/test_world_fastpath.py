@@ -123,3 +123,13 @@ def test_readings_round_half_to_even_and_clamp_to_0_1023() -> None:
     world = World(open_room(), seed=0)
     raw = np.array([-3.7, 0.5, 1.5, 2.5, 7.49, 1022.6, 1023.4, 1e6])
     assert world._noisy_reading(raw, 0.0).tolist() == [0, 0, 2, 2, 7, 1023, 1023, 1023]
+
+
+def test_a_cast_keeps_its_hits_when_the_next_one_reuses_the_scratch_arrays() -> None:
+    world = World(load_arena("efsm"), seed=0)
+    first_pose, second_pose = _poses(world, 2, 5)
+    first = world._fan_cast(*first_pose)
+    kept = [np.copy(a) for a in first]
+    world._fan_cast(*second_pose)
+    world.geometry.cast(*world._all_rays.in_world(*second_pose))
+    assert all(np.array_equal(a, b) for a, b in zip(first, kept, strict=True))
