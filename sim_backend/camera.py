@@ -79,11 +79,12 @@ class CameraRenderer:
         self.wall_top = arena.wall_height - self.mount
         self.object_top = geometry.object_height - self.mount
         # Row r (centre r + ½) shows a surface edge at row coordinate e iff r + ½ >= e, i.e.
-        # r >= ceil(e − ½); the edges are e = H/2 ∓ f·height/z (products kept in this order
-        # so the edges are the same floats as a per-pixel test would compute).
+        # r >= ceil(e − ½); the edges are e = H/2 ∓ f·height/z, computed as ∓f·height / z +
+        # (H/2 − ½), the fewest calls (tests/sim/test_world_fastpath.py holds it to a
+        # per-pixel rendering).
         self._half = h / 2.0
-        # edges[0] = the wall's top and floor edges, edges[1] = the object's, per column, times
-        # 1/z; the object's top row is filled in per frame (index −1, no object: the pad entry)
+        # edges[0] = the wall's top and floor edges, edges[1] = the object's, per column, over
+        # z; the object's top row is filled in per frame (index −1, no object: the pad entry)
         self._edges = np.empty((2, 2, w))
         self._edges[0, 0] = -(self.focal * self.wall_top)
         self._edges[:, 1] = self.focal * self.mount
@@ -140,8 +141,8 @@ class CameraRenderer:
             idx = hits.object_index
             edges[1, 0] = self._object_top_edge[idx]
             self.palette32[OBJECT * w:(OBJECT + 1) * w] = self.object_colours32[idx]
-        inv_z = 1.0 / np.maximum(hits.depth[:n] * self.cos_col, 1e-6)  # (n, W)
-        rows = np.ceil((self._half + edges * inv_z[:, None, :]) - 0.5)
+        z = np.maximum(hits.depth[:n] * self.cos_col, 1e-6)  # (n, W)
+        rows = np.ceil(edges / z[:, None, :] + (self._half - 0.5))
         rows = np.minimum(np.maximum(rows, 0.0), self.height).astype(np.intp)
         starts = rows[:, 0] * h1 + rows[:, 1]  # (n, W): rows of the column tables
         labels = self._wall_table.take(starts[0], axis=0)  # (W, H)
