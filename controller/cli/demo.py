@@ -227,12 +227,8 @@ class _StepCount:
 
 
 def _serial_agent(port: str, camera: str, speed: float) -> BranchingAgent:
-    from controller.efsm.agent import BranchingAgent
-    from drivers.base import ScaledClock
-    from drivers.camera import OpenCVCamera
-    from drivers.serial import SerialRobot
-
-    return BranchingAgent(SerialRobot(port, clock=ScaledClock(speed)), OpenCVCamera(camera))
+    from controller.cli.efsm import robot_agent
+    return robot_agent(port, camera, speed)
 
 
 @contextlib.contextmanager

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -49,12 +50,22 @@ def sim_truth(arena: str, seed: int, camera_noise: float | None = None) -> SimGr
                           lambda: world.pose, marks)
 
 
-def robot_agent(port: str, camera: str) -> BranchingAgent:
+def robot_agent(port: str, camera: str, speed: float = 1.0) -> BranchingAgent:
+    """A robot on a serial link with its camera. `speed` ≠ 1 matches the time base of
+    `khepera sim --speed SPEED`: control periods and distances are then in robot time."""
     from controller.efsm.agent import BranchingAgent
+    from drivers.base import ScaledClock, WallClock
     from drivers.camera import OpenCVCamera
     from drivers.serial import SerialRobot
 
-    return BranchingAgent(SerialRobot(port), OpenCVCamera(camera))
+    if not (math.isfinite(speed) and speed > 0):
+        raise typer.BadParameter(f"must be a positive number, got {speed}", param_hint="--speed")
+    clock = WallClock() if speed == 1.0 else ScaledClock(speed)
+    return BranchingAgent(SerialRobot(port, clock=clock), OpenCVCamera(camera))
+
+
+SPEED_HELP = ("with --port: robot seconds per wall second, to match `khepera sim --speed` "
+              "(1 on hardware)")
 
 
 efsm_app = typer.Typer(help="Embedded Flow State Machine: explore, train, evaluate.",
@@ -69,6 +80,7 @@ def explore_cmd(
                      ] = None,
     port: Annotated[str | None, typer.Option(help="serial port or URL of a robot")] = None,
     camera: Annotated[str | None, typer.Option(help="camera URL (with --port)")] = None,
+    speed: Annotated[float, typer.Option(help=SPEED_HELP)] = 1.0,
     branching_points: Annotated[int, typer.Option(min=1)] = 101,
     seed: Annotated[int, typer.Option()] = 0,
 ) -> None:
@@ -81,7 +93,7 @@ def explore_cmd(
             truth = sim_truth(arena, seed)
             agent, labeller, source = truth.agent, truth.label, f"sim:{arena}"
         elif port is not None and camera is not None:
-            agent, labeller, source = robot_agent(port, camera), None, f"serial:{port}"
+            agent, labeller, source = robot_agent(port, camera, speed), None, f"serial:{port}"
         else:
             raise typer.BadParameter("give --arena, or --port and --camera")
         async with agent:

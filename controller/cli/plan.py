@@ -68,6 +68,9 @@ def plan_cmd(
     sim: Annotated[str | None, typer.Option("--sim", help="simulated arena")] = None,
     port: Annotated[str | None, typer.Option(help="serial port or URL of a robot")] = None,
     camera: Annotated[str | None, typer.Option(help="camera URL (with --port)")] = None,
+    speed: Annotated[float, typer.Option(help="with --port: robot seconds per wall second, "
+                                         "to match `khepera sim --speed` (1 on hardware)")
+                     ] = 1.0,
     run: Annotated[bool, typer.Option("--execute", help="drive the plan, re-planning")] = False,
     horizon: Annotated[int, typer.Option(min=1, max=16)] = 5,
     budget: Annotated[int, typer.Option(min=1, help="most decisions executed")] = 8,
@@ -88,7 +91,8 @@ def plan_cmd(
     if (sim is None) == (port is None) or (port is not None and camera is None):
         raise typer.BadParameter("give --sim ARENA, or --port URL and --camera URL")
     truth = sim_truth(sim, seed) if sim is not None else None
-    agent = truth.agent if truth is not None else robot_agent(str(port), str(camera))
+    agent = truth.agent if truth is not None else robot_agent(str(port), str(camera),
+                                                                          speed)
 
     async def go() -> dict[str, Any]:
         async with agent:

@@ -21,3 +21,18 @@ async def test_first_bp_over_the_serial_link(emulator: Any) -> None:
     assert event.kind == "observed" and event.colour == "red"
     assert event.s[0] == pytest.approx(0.5, abs=0.15)
     assert 150 < event.distance_mm < 600  # in process: ~290 mm
+
+
+def test_a_serial_agent_keeps_robot_time_at_the_emulators_speed() -> None:
+    import typer
+
+    from controller.cli.efsm import robot_agent
+    from drivers.base import ScaledClock, WallClock
+
+    assert isinstance(robot_agent("/dev/null", "http://127.0.0.1:1/s.mjpg").robot.clock,
+                      WallClock)  # hardware: wall time
+    clock = robot_agent("/dev/null", "http://127.0.0.1:1/s.mjpg", 4.0).robot.clock
+    assert isinstance(clock, ScaledClock) and clock.speed == 4.0
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(typer.BadParameter, match="positive"):
+            robot_agent("/dev/null", "http://127.0.0.1:1/s.mjpg", bad)
