@@ -220,10 +220,12 @@ def test_wrong_version_files_name_both_versions(tmp_path: Path) -> None:
         efsm_model.load_model(pt)
 
     npz = tmp_path / "m.npz"
-    header = {"format": rl_model.FORMAT, "version": 2}
+    newer = rl_model.VERSION + 1
+    header = {"format": rl_model.FORMAT, "version": newer}
     zeros = np.zeros(1)
     np.savez(npz, header=np.array(json.dumps(header)), c_centres=zeros, c_weights=zeros,
              a_centres=zeros, a_weights=zeros)
-    with pytest.raises(rl_model.ModelFileError, match=r"version 2.*reads version 1"):
+    with pytest.raises(rl_model.ModelFileError,
+                       match=rf"version {newer}.*reads version {rl_model.VERSION}"):
         rl_model.load_model(npz)
     assert os.path.exists(npz)
