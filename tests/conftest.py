@@ -58,14 +58,7 @@ class EmulatorProcess:
 
     def stop(self) -> int:
         """SIGTERM, then SIGKILL after 5 s; returns the exit code."""
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(5)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait(5)
-        return self.process.returncode
+        return terminate(self.process)
 
 
 def start_emulator(directory: Path, *options: str, tcp: bool = False, camera: bool = False,
@@ -111,6 +104,18 @@ def emulator(tmp_path: Path) -> Iterator[Callable[..., EmulatorProcess]]:
     yield start
     for emu in started:
         emu.stop()
+
+
+def terminate(process: subprocess.Popen[bytes]) -> int:
+    """SIGTERM, then SIGKILL after 5 s; the exit code (a process already gone: its code)."""
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(5)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(5)
+    return process.returncode
 
 
 T = TypeVar("T")

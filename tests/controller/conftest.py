@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import terminate
+
 
 def free_port() -> int:
     with socket.socket() as s:
@@ -54,13 +56,8 @@ class Broker:
         raise RuntimeError(f"mosquitto did not start:\n{self.log.read_text()}")
 
     def stop(self) -> None:
-        if self.process is not None and self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(5)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait(5)
+        if self.process is not None:
+            terminate(self.process)
 
 
 @pytest.fixture
