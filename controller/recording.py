@@ -20,10 +20,10 @@ import zlib
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import IO, Any, Literal
+from typing import IO, Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from controller.features import COLOURS
 from controller.files import check_header, file_header, sniff_format, wrong_kind
@@ -65,9 +65,25 @@ class FrameData(BaseModel):
     w: int = Field(gt=0)
     zlib_b64: str
 
+    # Checked on load, so a damaged frame is reported with its line, not mid-replay.
+    @model_validator(mode="after")
+    def _decodes(self) -> FrameData:
+        try:
+            raw = zlib.decompress(base64.b64decode(self.zlib_b64, validate=True))
+        except (ValueError, zlib.error) as exc:
+            raise ValueError(f"frame does not decode ({exc})") from None
+        if len(raw) != self.h * self.w * 3:
+            raise ValueError(f"frame holds {len(raw)} bytes, {self.h}x{self.w} RGB needs "
+                             f"{self.h * self.w * 3}")
+        return self
+
     def decode(self) -> Frame:
         raw = zlib.decompress(base64.b64decode(self.zlib_b64))
         return np.frombuffer(raw, dtype=np.uint8).reshape(self.h, self.w, 3).copy()
+
+
+# docs/protocol.md: proximity readings are 10-bit, 0..1023.
+Proximity = Annotated[int, Field(ge=0, le=1023)]
 
 
 class StepLine(BaseModel):
@@ -77,7 +93,8 @@ class StepLine(BaseModel):
     kind: Literal["step"] = "step"
     step: int = Field(ge=0)
     t: float
-    prox: tuple[int, int, int, int, int, int, int, int]
+    prox: tuple[Proximity, Proximity, Proximity, Proximity, Proximity, Proximity, Proximity,
+                Proximity]
     enc: tuple[int, int]
     pose: tuple[float, float, float]  # odometry x mm, y mm, heading rad
     dist: float  # path length mm

@@ -35,7 +35,7 @@ import pymunk
 from pymunk._chipmunk import lib as chipmunk
 
 from protocol.robot_model import RobotModel, load_robot_model
-from sim_backend.arena import Arena
+from sim_backend.arena import Arena, check_start
 from sim_backend.camera import CameraRenderer, Frame
 from sim_backend.raycast import FanCaster, FloatArray, Geometry, RayHits
 from sim_backend.raycast_pymunk import ROBOT, VECTOR_LIMIT, PymunkCaster, tag_static_shapes
@@ -81,6 +81,9 @@ class World:
     def __init__(self, arena: Arena, model: RobotModel | None = None, seed: int = 0) -> None:
         self.arena = arena
         self.model = model if model is not None else load_robot_model(arena.robot)
+        if model is not None:
+            # The arena checked its start for its own preset; another robot may not fit there.
+            check_start(arena, model.body_radius_mm, f"arena with robot {model.name!r}")
         self.rng = np.random.default_rng(seed)
         self.geometry = Geometry(arena)
         m = self.model

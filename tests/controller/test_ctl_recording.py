@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import errno
 import json
 import os
@@ -9,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+import zlib
 from pathlib import Path
 from typing import IO, Any
 
@@ -90,6 +92,27 @@ async def test_damage_wrong_version_and_wrong_format_are_named(tmp_path: Path) -
         load_recording(path)
     with pytest.raises(RecordingError, match="cannot read"):
         load_recording(tmp_path / "missing.jsonl")
+
+
+async def test_out_of_range_proximity_and_damaged_frames_are_named(tmp_path: Path) -> None:
+    path = tmp_path / "run.jsonl"
+    await record_fake(path)
+    lines = path.read_text().split("\n")
+    bad = lines.copy()
+    bad[3] = bad[3].replace('"prox":[1,2', '"prox":[1,4096')
+    path.write_text("\n".join(bad))
+    with pytest.raises(RecordingError, match=r"line 4: prox\[1\].*1023"):
+        load_recording(path)
+    frame = {"h": 2, "w": 2, "zlib_b64": "bm90IHpsaWI="}  # base64 of b"not zlib"
+    step = json.loads(lines[2]) | {"frame": frame}
+    path.write_text("\n".join([lines[0], lines[1], json.dumps(step), *lines[3:]]))
+    with pytest.raises(RecordingError, match=r"line 3: frame.*does not decode"):
+        load_recording(path)
+    frame["zlib_b64"] = base64.b64encode(zlib.compress(bytes(5))).decode()
+    step = json.loads(lines[2]) | {"frame": frame}
+    path.write_text("\n".join([lines[0], lines[1], json.dumps(step), *lines[3:]]))
+    with pytest.raises(RecordingError, match=r"line 3: frame.*5 bytes.*needs 12"):
+        load_recording(path)
 
 
 async def test_replay_robot_plays_the_sensor_stream_back(tmp_path: Path) -> None:

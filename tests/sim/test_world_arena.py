@@ -10,6 +10,7 @@ from typing import Any
 
 import pytest
 
+from protocol.robot_model import load_robot_model
 from sim_backend.arena import SHIPPED_ARENAS, ArenaError, load_arena, parse_arena
 from sim_backend.world import World
 
@@ -197,6 +198,19 @@ def test_a_wall_inside_the_room_is_checked_with_the_body_radius(tmp_path: Path) 
         load_arena(write(tmp_path, data))
     data["walls"][-1].update(x1=s["x"] + 40, x2=s["x"] + 40)
     assert len(load_arena(write(tmp_path, data)).walls) == 5
+
+
+def test_a_robot_given_instead_of_the_arenas_preset_is_checked_at_the_start(
+        tmp_path: Path) -> None:
+    data = good()
+    s = data["start"]
+    data["walls"].append({"x1": s["x"] + 40, "y1": s["y"] - 10, "x2": s["x"] + 40,
+                          "y2": s["y"] + 10})
+    arena = load_arena(write(tmp_path, data))  # 40 mm clears the preset's 35 mm body
+    big = load_robot_model("khepera2").model_copy(update={"body_radius_mm": 60.0})
+    with pytest.raises(ArenaError, match=r"robot 'khepera2'.*inside walls\[4\].*body radius 60"):
+        World(arena, big)
+    assert World(arena, load_robot_model("khepera2")).pose[0] == pytest.approx(s["x"])
 
 
 def test_binary_and_deeply_nested_files_are_one_line(tmp_path: Path) -> None:
