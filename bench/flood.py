@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import subprocess
 import sys
 import tempfile
@@ -26,6 +25,8 @@ from typing import Any
 import _bench
 import numpy as np
 import serial
+
+from sim_backend.flooder import Flooder
 
 GOAL_P99_MS = 50.0
 
@@ -78,33 +79,6 @@ class Sim:
             self.proc.wait(5)
         self.stop_s = time.monotonic() - start
         self._dir.cleanup()
-
-
-class Flooder:
-    """Sends `N\\r` as fast as the socket takes it; never reads."""
-
-    def __init__(self, address: tuple[str, int]) -> None:
-        self.sock = socket.create_connection(address)
-        self.sock.setblocking(False)
-        self.sent = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        chunk = b"N\r" * 2048
-        while not self._stop.is_set():
-            try:
-                self.sent += self.sock.send(chunk)
-            except BlockingIOError:
-                time.sleep(0.0005)
-            except OSError:
-                return
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(5)
-        self.sock.close()
 
 
 def round_trips(port: Any, count: int) -> dict[str, float]:

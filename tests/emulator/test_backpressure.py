@@ -11,8 +11,6 @@ from __future__ import annotations
 import logging
 import os
 import signal
-import socket
-import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -23,41 +21,12 @@ import pytest
 import serial
 
 from sim_backend.emulator import Channel
+from sim_backend.flooder import Flooder
 from tests.emulator.inprocess import InProcess
 
 Start = Callable[..., Any]  # the `emulator` fixture (tests/conftest.py)
 VERSION = b"b,5.02,5.01\r\n"
 PROMPT_S = 0.5  # generous: unloaded, a B takes about a millisecond
-
-
-class Flooder:
-    """A TCP client that sends `N` as fast as the socket takes it and never reads."""
-
-    def __init__(self, address: tuple[str, int], rcvbuf: int | None = None) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        if rcvbuf is not None:  # fills sooner: the emulator pauses it sooner
-            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
-        self.sock.connect(address)
-        self.sock.setblocking(False)
-        self.sent = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        chunk = b"N\r" * 2048
-        while not self._stop.is_set():
-            try:
-                self.sent += self.sock.send(chunk)
-            except BlockingIOError:
-                time.sleep(0.001)
-            except OSError:
-                return
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(5)
-        self.sock.close()
 
 
 @contextmanager
