@@ -10,8 +10,9 @@ import pytest
 from fake_khepera import PROXIMITY, FakeKhepera, Fault
 
 from drivers import RobotDisconnected, RobotProtocolError, RobotTimeout
-from drivers.serial import SerialRobot
+from drivers.serial import SerialRobot, SerialStats
 from protocol import Command
+from tests.conftest import on_time
 
 TIMEOUT = 0.15
 
@@ -228,29 +229,48 @@ async def test_calls_before_open_are_refused() -> None:
 
 
 @pytest.mark.slow
-async def test_random_faults_never_misalign_replies(fake: FakeKhepera) -> None:
+async def test_random_faults_never_misalign_replies() -> None:
     """200 pipelined sense() calls with 25 % of replies damaged: every call returns the right
     kind of data, encoder readings never go back (a stale reply would), and afterwards a clean
-    call reads exactly the device's latest count."""
-    rng = np.random.default_rng(7)
-    kinds = ("drop", "wrong_letter", "garbage_line", "garbage_glued", "truncate", "delay")
-    for letter in "NH":
-        for count in range(1, 700):
-            if rng.random() < 0.25:
-                kind = kinds[rng.integers(len(kinds))]
-                fake.faults[(letter, count)] = Fault(kind, delay=0.08)  # type: ignore[arg-type]
-    fake.count_h = True
-    async with SerialRobot(fake.path, timeout=0.05, retries=4) as robot:
-        last = 0
-        for _ in range(200):
-            sensing = await robot.sense()
-            assert sensing.proximity == PROXIMITY
-            left, right = sensing.encoders
-            assert left > last and right == -left
-            last = left
-        s = robot.stats
-        assert s.retries > 50 and s.resyncs > 10 and s.lost > 5 and s.corrupt > 5
-        fake.faults.clear()
-        await asyncio.sleep(0.2)
-        assert await robot.read_encoders() == (fake.letters().count("H"),
-                                              -fake.letters().count("H"))
+    call reads exactly the device's latest count.
+
+    The 50 ms timeout makes the fault paths quick; a machine too loaded to answer within it
+    would exhaust the retries through no fault of the driver, so a run counts only when the
+    timing probe says the machine kept time."""
+
+    async def attempt() -> tuple[list[str], SerialStats, tuple[int, int], int] | RobotTimeout:
+        fake = FakeKhepera()
+        rng = np.random.default_rng(7)
+        kinds = ("drop", "wrong_letter", "garbage_line", "garbage_glued", "truncate", "delay")
+        for letter in "NH":
+            for count in range(1, 700):
+                if rng.random() < 0.25:
+                    kind = kinds[rng.integers(len(kinds))]
+                    fake.faults[(letter, count)] = Fault(kind, delay=0.08)  # type: ignore[arg-type]
+        fake.count_h = True
+        problems: list[str] = []
+        try:
+            async with SerialRobot(fake.path, timeout=0.05, retries=4) as robot:
+                last = 0
+                for i in range(200):
+                    sensing = await robot.sense()
+                    left, right = sensing.encoders
+                    if sensing.proximity != PROXIMITY or not (left > last and right == -left):
+                        problems.append(f"call {i}: {sensing.proximity} {sensing.encoders} "
+                                        f"after {last}")
+                    last = left
+                fake.faults.clear()
+                await asyncio.sleep(0.2)
+                final = await robot.read_encoders()
+                return problems, robot.stats, final, fake.letters().count("H")
+        except RobotTimeout as exc:
+            return exc
+        finally:
+            fake.close()
+
+    outcome = await on_time(attempt)
+    assert not isinstance(outcome, RobotTimeout), f"retries exhausted on time: {outcome}"
+    problems, s, final, h_count = outcome
+    assert problems == []
+    assert s.retries > 50 and s.resyncs > 10 and s.lost > 5 and s.corrupt > 5
+    assert final == (h_count, -h_count)
