@@ -35,6 +35,8 @@ def test_elman_learns_the_chapter_machine_and_plans() -> None:
         assert report["horizons"][h]["symbol_accuracy"] >= 0.9
     # a deterministic machine the lookup table of (2 symbols, decision) captures exactly
     assert report["baselines"]["lookup"]["horizons"]["1"]["symbol_accuracy"] >= 0.95
+    cscg = report["baselines"]["cscg"]
+    assert cscg["horizons"]["1"]["symbol_accuracy"] >= 0.95 and cscg["train_mse"] < 0.02
     assert report["situatedness"]["resituated_after"] <= 3
 
     # planning to "green reached" from every test BP with the context of what came before,

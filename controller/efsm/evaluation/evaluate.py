@@ -16,6 +16,7 @@ import torch
 
 from controller.efsm.data.dataset import EfsmDataset
 from controller.efsm.data.symbols import SymbolScheme
+from controller.efsm.models.cscg import Cscg
 from controller.efsm.models.elman import ElmanNet
 from controller.efsm.models.forecaster import (
     FloatArray,
@@ -85,7 +86,7 @@ def horizon_metrics(model: Forecaster, data: EfsmDataset, truth: GroundTruth, ho
     return program_errors(model, data, truth, horizon, starts, scheme).metrics()
 
 
-def one_step_mse(model: ElmanNet | GruNet | LookupTable, data: EfsmDataset,
+def one_step_mse(model: ElmanNet | GruNet | LookupTable | Cscg, data: EfsmDataset,
                  t: int | None = None, window: int | None = None) -> float:
     """MSE of one-step predictions of (s, d).
 
@@ -105,14 +106,10 @@ def one_step_mse(model: ElmanNet | GruNet | LookupTable, data: EfsmDataset,
     return float(np.mean((pred - x[t + 1, : n_s + 1]) ** 2))
 
 
-def _sequence_mse(model: ElmanNet | GruNet | LookupTable, data: EfsmDataset) -> float:
+def _sequence_mse(model: ElmanNet | GruNet | LookupTable | Cscg, data: EfsmDataset) -> float:
     x, y = data.training_pairs()
-    if isinstance(model, LookupTable):
-        n_s = data.n_s
-        syms = [model.scheme.symbol(r[:n_s]) for r in data.inputs()]
-        pred = np.array([model.predict(tuple(syms[max(0, t - model.order + 1): t + 1]),
-                                       int(x[t, -1])) for t in range(len(x))])
-        return float(np.mean((pred - y) ** 2))
+    if isinstance(model, LookupTable | Cscg):
+        return float(np.mean((model.sequence_predictions(data) - y) ** 2))
     with torch.no_grad():
         out = model.sequence(torch.as_tensor(x, dtype=torch.float64))
         return float(torch.mean((out - torch.as_tensor(y, dtype=torch.float64)) ** 2))

@@ -1,7 +1,8 @@
-"""The evaluation report of issue 6: the network against ground truth, beside two baselines."""
+"""The evaluation report: the network against ground truth, beside three baselines."""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from controller.efsm.data.dataset import EfsmDataset
@@ -14,6 +15,7 @@ from controller.efsm.evaluation.evaluate import (
     program_errors,
     situatedness,
 )
+from controller.efsm.models.cscg import Cscg, CscgConfig
 from controller.efsm.models.elman import ElmanNet
 from controller.efsm.models.gru import GruNet
 from controller.efsm.models.lookup import LookupTable
@@ -41,8 +43,11 @@ def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
     gru = make_model("gru", train_data.n_s, gru_hidden, seed)
     gru_fit = train(gru, train_data, TrainConfig(iterations=gru_iterations, seed=seed), progress)
     lookup = LookupTable(scheme, lookup_order).fit(train_data)
+    cscg_start = time.perf_counter()
+    cscg = Cscg(scheme, CscgConfig(seed=seed)).fit(train_data)
+    cscg_seconds = time.perf_counter() - cscg_start
 
-    def block(m: ElmanNet | GruNet | LookupTable) -> dict[str, Any]:
+    def block(m: ElmanNet | GruNet | LookupTable | Cscg) -> dict[str, Any]:
         return {"train_mse": one_step_mse(m, train_data),
                 "horizons": horizon_metrics(m, test_data, truth, horizon, starts, scheme)}
 
@@ -55,7 +60,8 @@ def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
         extra["coverage"] = coverage_block(cov, errors)
     return {
         "train_mse": main["train_mse"], "horizons": main["horizons"],
-        "baselines": {"lookup": block(lookup), "gru": {**block(gru), "seconds": gru_fit.seconds}},
+        "baselines": {"lookup": block(lookup), "gru": {**block(gru), "seconds": gru_fit.seconds},
+                      "cscg": {**block(cscg), "seconds": cscg_seconds}},
         "situatedness": situatedness(model, test_data, max_window=min(8, len(test_data) - 2)),
         "test_points": len(test_data), "starts": len(starts), "programs": 2**horizon,
         **extra,

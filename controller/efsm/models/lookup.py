@@ -45,6 +45,13 @@ class LookupTable:
                 return self.table[key]
         raise ValueError("lookup table is empty: fit it on a dataset first")
 
+    def sequence_predictions(self, data: EfsmDataset) -> FloatArray:
+        """(T − 1, n_s + 1) each BP's (s, d) predicted from the `order` symbols before it."""
+        x = data.inputs()
+        syms = [self.scheme.symbol(r[: self.n_s]) for r in x]
+        return np.array([self.predict(tuple(syms[max(0, t - self.order + 1): t + 1]),
+                                      int(x[t, -1])) for t in range(len(x) - 1)])
+
     def start(self, history: FloatArray, current: FloatArray) -> LookupRollout:
         hist = np.asarray(history, dtype=np.float64).reshape(-1, self.n_s + 2)
         seen = [self.scheme.symbol(r[: self.n_s]) for r in hist]
