@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from controller.cli.app import app
+from controller.cli.app import app, run_async
 from protocol.files import check_output_path
 from protocol.robot_model import RobotModel, load_robot_model
 
@@ -76,3 +76,30 @@ def frame(
 
     save_frame(world.camera(), out, scale)
     typer.echo(f"wrote {out}")
+
+
+@arena_app.command()
+def generate(
+    landmarks: int = typer.Option(..., "--landmarks", min=1, help="Number of landmarks N."),
+    colours: int = typer.Option(3, "--colours", min=2,
+                                help="Colours K (K < N repeats colours)."),
+    rooms: int = typer.Option(1, "--rooms", min=1, help="Rooms R, joined by doorways."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the layout (and of the check's run)."),
+    out: Annotated[Path, typer.Option("--out", help="Arena JSON file to write.")] = Path(
+        "arena.json"),
+    attempts: int = typer.Option(10, "--attempts", min=1,
+                                 help="Layouts to try before giving up."),
+) -> None:
+    """Generate an arena and keep it only when the simulated robot observes and reaches every
+    landmark (the true EFSM graph from the start pose is built to check)."""
+    check_output_path(out)
+    from controller.experiments.arenas import generate_validated, write_arena
+
+    arena, check, tried = run_async(generate_validated(landmarks, colours, rooms, seed,
+                                                       attempts))
+    write_arena(arena, out)
+    xmin, ymin, xmax, ymax = arena.bounds()
+    typer.echo(f"wrote {out}: {len(arena.objects)} landmarks of {colours} colours in "
+               f"{xmax - xmin:g} × {ymax - ymin:g} mm, {rooms} room(s); true EFSM graph "
+               f"{check.states} states, {check.transitions} transitions "
+               f"(layout {len(tried)} of {attempts} tried)")

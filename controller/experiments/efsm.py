@@ -59,7 +59,8 @@ def landmarks(arena: Arena) -> list[tuple[int, str]]:
     return found
 
 
-def sim_truth(arena: str, seed: int, camera_noise: float | None = None) -> SimGroundTruth:
+def sim_truth(arena: str | Arena, seed: int, camera_noise: float | None = None
+              ) -> SimGroundTruth:
     """The simulated robot and camera of the EFSM agent in `arena`, with the simulator's ground
     truth (true pose, landmarks). Refuses an arena whose landmarks have fewer than two colours
     (the agent could never get past its first object)."""
@@ -69,7 +70,7 @@ def sim_truth(arena: str, seed: int, camera_noise: float | None = None) -> SimGr
     from sim_backend.arena import load_arena
     from sim_backend.world import World
 
-    spec = load_arena(arena)
+    spec = load_arena(arena) if isinstance(arena, str) else arena
     colours = sorted({colour for _, colour in landmarks(spec)})
     if len(colours) < 2:
         # After reaching an object the agent looks for one of another colour ("find-another"):

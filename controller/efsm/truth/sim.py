@@ -57,11 +57,18 @@ class Saved:
     agent: AgentState
 
 
-def state_name(event: BPEvent, pose: Pose3, landmarks: Sequence[Landmark]) -> str:
-    """'O<id><sector>' or 'R<id><sector>' for the object of the event's colour nearest the robot."""
+def state_name(event: BPEvent, pose: Pose3, landmarks: Sequence[Landmark],
+               view_rad: float = math.radians(40.0)) -> str:
+    """'O<id><sector>' or 'R<id><sector>' for the object the event is about: of the event's
+    colour, nearest the robot; for an observation, nearest among those within `view_rad` of
+    the heading when any is (with a colour repeated, the one seen need not be the nearest)."""
     same = [m for m in landmarks if m.colour == event.colour]
     if not same:
         raise ValueError(f"no landmark of colour {event.colour!r} in the arena")
+    if event.kind == "observed":
+        ahead = [m for m in same if abs(math.remainder(
+            math.atan2(m.y - pose[1], m.x - pose[0]) - pose[2], 2 * math.pi)) <= view_rad]
+        same = ahead or same
     mark = min(same, key=lambda m: math.hypot(pose[0] - m.x, pose[1] - m.y))
     bearing = math.atan2(pose[1] - mark.y, pose[0] - mark.x)
     sector = COMPASS[round(bearing / (math.pi / 4)) % 8]
