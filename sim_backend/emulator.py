@@ -424,6 +424,7 @@ class Emulator:
         self._t0 = 0.0
         self._frame_slot = -1
         self.clients: set[TcpClient] = set()
+        self.paused = False  # real time only: the world stands still (see `pause`)
 
     async def start(self) -> None:
         loop = asyncio.get_running_loop()
@@ -481,8 +482,41 @@ class Emulator:
             await self.camera.close()
         self.firmware.world.set_wheel_speeds(0.0, 0.0)
 
+    def pause(self) -> None:
+        """Real time: hold the world still (commands are still answered, from the held world)
+        until `resume`; `step` advances it meanwhile."""
+        if self.lockstep:
+            raise ValueError("a lock-step emulator advances only on commands: no pause")
+        self.sync()
+        self.paused = True
+
+    def resume(self) -> None:
+        self.paused = False
+        self._anchor()
+
+    def step(self, dt: float) -> None:
+        """While paused: advance the world by exactly `dt` simulated seconds."""
+        if not self.paused:
+            raise ValueError("step only while paused")
+        self.firmware.advance(dt)
+        self._publish_frame()
+
+    def set_speed(self, speed: float) -> None:
+        """A new speed factor from now on (the world's time carries on where it is)."""
+        if not speed > 0:
+            raise ValueError(f"speed factor must be positive, got {speed}")
+        if not self.paused and not self.lockstep:
+            self.sync()
+        self.speed = speed
+        self._anchor()
+
+    def _anchor(self) -> None:
+        self._t0 = asyncio.get_running_loop().time() - self.firmware.time / self.speed
+
     def sync(self) -> None:
         """Advance the world to the present (real-time mode)."""
+        if self.paused:
+            return
         target = (asyncio.get_running_loop().time() - self._t0) * self.speed
         behind = target - self.firmware.time
         if behind > MAX_CATCH_UP_S:

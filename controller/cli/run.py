@@ -7,6 +7,7 @@ summary says the file was replaced.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import time
@@ -76,10 +77,11 @@ def summary_lines(summary: LoopSummary, rig: Rig, telemetry: Telemetry | None,
 
 
 async def _drive(loop: ControlLoop, rig: Rig, duration: float | None, steps: int | None,
-                 telemetry: Telemetry | None, start_recording: Any) -> LoopSummary:
+                 telemetry: Telemetry | None, start_recording: Any,
+                 view: Any = None) -> LoopSummary:
     # The drivers open before the loop does anything: a port or camera that is not there is one
     # error, with no stop sent to a port that never opened and no recording begun.
-    async with rig.opened():
+    async with view or contextlib.nullcontext(), rig.opened():
         start_recording()
         if telemetry is None:
             return await loop.run(duration=duration, steps=steps)
@@ -131,6 +133,9 @@ def run(
                          "wait up to this many seconds for it to come back and carry on "
                          "(default: stop with an error).")] = None,
     status: Annotated[bool, typer.Option("--status/--no-status", help="Live status line.")] = True,
+    view: Annotated[str | None, typer.Option("--view", help="Serve a live web view on "
+                    "HOST:PORT (e.g. 127.0.0.1:8080); with --sim it runs in real time, "
+                    "paused, stepped and sped up from the page.")] = None,
 ) -> None:
     """Run a behaviour until --duration/--steps or Ctrl-C; the motors stop on every exit."""
     # Every option the settings cover is None unless given, so the file and the environment
@@ -190,11 +195,15 @@ def run(
             raise InputError(f"cannot record to {record_path}: {exc}") from None
 
     loop.observers = observers
+    live_view = None
+    if view is not None:
+        from controller.view.live import LiveView
+        live_view = LiveView.for_loop(view, loop, rig.world, rig.source)
     code = 0
     try:
         if live is not None:
             live.start()
-        run_async(_drive(loop, rig, duration, steps, telemetry, start_recording),
+        run_async(_drive(loop, rig, duration, steps, telemetry, start_recording, live_view),
                   on_signal=signals.graceful(loop))
     except signals.SignalExit as exc:  # SIGINT, SIGTERM, SIGHUP: the loop stopped the motors
         code = exc.exit_code

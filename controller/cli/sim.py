@@ -57,6 +57,9 @@ def sim(
                       "e.g. drop=0.05,corrupt=0.05,truncate=0.02,delay=0.02@0.3,garbage=0.01,"
                       "close=12.5 (rates per reply; delay RATE@SECONDS; close after SECONDS "
                       "unplugs the pty). See sim_backend/faults.py.")] = None,
+    view: Annotated[str | None, typer.Option("--view", help="Serve a live web view on "
+                    "HOST:PORT (pause, step, speed factor, drag the robot); port 0 picks "
+                    "one.")] = None,
 ) -> None:
     """Serve a simulated Khepera on a pty (and TCP, and its camera) until SIGINT/SIGTERM."""
     from sim_backend.arena import load_arena
@@ -66,6 +69,8 @@ def sim(
     from sim_backend.world import World
 
     tcp_addr = parse_host_port(tcp, "--tcp") if tcp else None
+    if view is not None:
+        parse_host_port(view, "--view")
     try:
         injector = FaultInjector(parse_faults(faults), fault_rng(seed)) if faults else None
     except FaultSpecError as exc:
@@ -83,10 +88,10 @@ def sim(
     firmware = Firmware(world, forms=forms, rng=firmware_rng(seed))
     emulator = Emulator(firmware, link=link, tcp=tcp_addr, camera=camera_addr, baud=baud,
                         speed=speed, lockstep=lockstep, forms=forms, faults=injector)
-    asyncio.run(_serve(emulator, world_arena.name))
+    asyncio.run(_serve(emulator, world_arena.name, view))
 
 
-async def _serve(emulator: Emulator, arena_name: str) -> None:
+async def _serve(emulator: Emulator, arena_name: str, view: str | None = None) -> None:
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -103,6 +108,20 @@ async def _serve(emulator: Emulator, arena_name: str) -> None:
           f"baud {emulator.baud or 'unpaced'}{faults})", flush=True)
     for line in emulator.describe():
         print(line, flush=True)
+    page = None
+    if view is not None:
+        from controller.view.live import EmulatorView
+
+        page = EmulatorView(view, emulator, f"khepera sim ({arena_name})")
+        try:
+            print(f"view: {await page.start()}", flush=True)
+        except BaseException:
+            await emulator.close()
+            raise
     print("ready", flush=True)
-    await emulator.run(stop)
+    try:
+        await emulator.run(stop)
+    finally:
+        if page is not None:
+            await page.close()
     print("stopped", flush=True)

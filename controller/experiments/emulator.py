@@ -34,6 +34,7 @@ class EmulatorProcess:
     log: Path
     tcp: str | None = None
     camera_url: str | None = None
+    view_url: str | None = None  # `--view HOST:PORT`: the page
 
     @property
     def camera_base(self) -> str:
@@ -79,6 +80,8 @@ def start_emulator(directory: Path, *options: str, tcp: bool = False, camera: bo
                     emu.tcp = value
                 elif key == "camera":
                     emu.camera_url = value
+                elif key == "view":
+                    emu.view_url = value
             return emu
         if process.poll() is not None:
             break
