@@ -22,6 +22,8 @@ from protocol.files import check_output_path
 SPEED_HELP = ("with --port: robot seconds per wall second, to match `khepera sim --speed` "
               "(1 on hardware)")
 
+VIEW_HELP = ("serve a live web view on HOST:PORT (e.g. 127.0.0.1:8080); in simulation the "
+             "run then goes in real time, paused, stepped and sped up from the page")
 
 efsm_app = typer.Typer(help="Embedded Flow State Machine: explore, train, evaluate.",
                        no_args_is_help=True)
@@ -44,6 +46,7 @@ def explore_cmd(
     policy: Annotated[str, typer.Option(help="decisions: random | balanced | uncertain")
                       ] = "balanced",
     seed: Annotated[int, typer.Option()] = 0,
+    view: Annotated[str | None, typer.Option(help=VIEW_HELP)] = None,
 ) -> None:
     """Explore while the map trains on-line, until its own prediction error says it has
     learned enough (or --branching-points N); Ctrl-C keeps every BP recorded so far."""
@@ -51,7 +54,7 @@ def explore_cmd(
 
     data = run_async(explore_run(out, branching_points, seed, arena=arena, port=port,
                                  camera=camera, speed=speed, progress=True, policy=policy,
-                                 max_branching_points=max_branching_points))
+                                 max_branching_points=max_branching_points, view=view))
     typer.echo(f"wrote {len(data)} branching points to {out} (stopped by "
                f"{data.meta.stopped_by})")
 

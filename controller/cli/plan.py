@@ -12,6 +12,7 @@ from typing import Annotated
 import typer
 
 from controller.cli.app import app, run_async
+from controller.cli.efsm import VIEW_HELP
 
 
 @app.command("plan")
@@ -30,12 +31,13 @@ def plan_cmd(
     warmup: Annotated[int, typer.Option(min=0, help="random BPs before planning")] = 0,
     seed: Annotated[int, typer.Option()] = 0,
     as_json: Annotated[bool, typer.Option("--json")] = False,
+    view: Annotated[str | None, typer.Option(help=VIEW_HELP)] = None,
 ) -> None:
     """Find the least costly motor program to the goal; --execute drives it."""
     from controller.experiments.plan import plan
 
     out = run_async(plan(model_path, goal, sim, port, camera, speed, run, horizon, budget,
-                         warmup, seed))
+                         warmup, seed, view))
     if as_json:
         typer.echo(json.dumps(out, indent=1))
         return

@@ -7,6 +7,7 @@ inside the functions that use them.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -106,13 +107,14 @@ def robot_agent(port: str, camera: str, speed: float = 1.0) -> BranchingAgent:
 async def explore_run(out: Path, branching_points: int | None, seed: int,
                       arena: str | None = None, port: str | None = None,
                       camera: str | None = None, speed: float = 1.0, progress: bool = False,
-                      policy: str = "balanced", max_branching_points: int = 600
-                      ) -> EfsmDataset:
+                      policy: str = "balanced", max_branching_points: int = 600,
+                      view: str | None = None) -> EfsmDataset:
     """Explore with on-line training (`controller.efsm.explore.online`), in the simulated
     `arena` or on the robot at `port` with its `camera` (training then runs in a worker
     process); the dataset is rewritten to `out` after every BP. `branching_points` None: until
     the stopping rule says stop, at most `max_branching_points`; a number: the chapter's
-    fixed budget. Decisions by `policy` (random | balanced | uncertain), seeded by `seed`."""
+    fixed budget. Decisions by `policy` (random | balanced | uncertain), seeded by `seed`.
+    `view` HOST:PORT serves the live page (`controller.view`)."""
     check_output_path(out)
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.explore.online import Learner, OnlineConfig, explore_online, rule_for
@@ -130,9 +132,17 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
         agent, labeller, source = robot_agent(str(port), str(camera), speed), None, \
             f"serial:{port}"
     meta = dataset_meta(agent, source, seed)
-    async with agent:
+    chosen = make_policy(policy, seed, SymbolScheme.from_meta(meta))
+    live = None
+    if view is not None:
+        from controller.view.efsm import ViewedPolicy
+        from controller.view.live import LiveView
+        live = LiveView.for_agent(view, agent, getattr(agent.robot, "world", None), source)
+        assert live.efsm is not None
+        chosen = ViewedPolicy(chosen, SymbolScheme.from_meta(meta), live.efsm, live.hub)
+    async with live or contextlib.nullcontext(), agent:
         result = await explore_online(
-            agent, make_policy(policy, seed, SymbolScheme.from_meta(meta)), meta,
+            agent, chosen, meta,
             rule_for(branching_points, max_branching_points),
             Learner(OnlineConfig(seed=seed), background=port is not None), out=out,
             labeller=labeller)

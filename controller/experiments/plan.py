@@ -5,6 +5,7 @@ Dijkstra over the arena's true EFSM graph, built from simulator ground truth."""
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -17,13 +18,18 @@ if TYPE_CHECKING:
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.explore.agent import BranchingAgent
     from controller.efsm.models.forecaster import Forecaster
+    from controller.efsm.planning.execute import Planner
     from controller.efsm.truth.sim import SimGroundTruth
+    from controller.view.live import LiveView
 
 
 async def plan_run(model: Forecaster, scheme: SymbolScheme, agent: BranchingAgent,
                    truth: SimGroundTruth | None, goal_text: str, horizon: int, budget: int,
-                   warmup: int, seed: int, run: bool) -> dict[str, Any]:
-    """Plan (and with `run`, execute) from where the agent (drivers open) reaches its next BP."""
+                   warmup: int, seed: int, run: bool, live: LiveView | None = None
+                   ) -> dict[str, Any]:
+    """Plan (and with `run`, execute) from where the agent (drivers open) reaches its next BP.
+    `live`: the page is told of every BP, plan and re-plan (the ground truth's rollouts are
+    not shown)."""
     from controller.efsm.data.symbols import parse_goal
     from controller.efsm.evaluation.quality import optimal
     from controller.efsm.planning.execute import describe, execute
@@ -31,25 +37,41 @@ async def plan_run(model: Forecaster, scheme: SymbolScheme, agent: BranchingAgen
     goal = parse_goal(goal_text, scheme)
     rng = np.random.default_rng(seed)
     rows: list[list[float]] = []
+    panel = live.efsm if live is not None else None
+    if panel is not None:
+        panel.goal = goal.symbol
     event = await agent.next_bp(None)
+    if panel is not None:
+        panel.bp(event.kind, scheme.symbol(event.s), event.d)
     for _ in range(warmup):
         a = int(rng.integers(0, 2))
         rows.append([*event.s, event.d, float(a)])
         event = await agent.next_bp(a)
+        if panel is not None:
+            panel.decided(a)
+            panel.bp(event.kind, scheme.symbol(event.s), event.d)
     history = np.array(rows, dtype=np.float64).reshape(-1, model.n_s + 2)
     out: dict[str, Any] = {"goal": goal.symbol, "start_symbol": scheme.symbol(event.s)}
     best = None
     if truth is not None:
         state = truth.label(event)[0]
-        await truth.explore_from_here()
+        with live.muted() if live is not None else contextlib.nullcontext():
+            await truth.explore_from_here()
         best = optimal(truth.graph(), state, goal.symbol)
         out["start_state"] = state
     out["optimal_distance"] = best
+    planner: Planner = plan_pruned
+    on_bp = None
+    if live is not None and panel is not None:
+        from controller.view.efsm import bp_hook, viewed_planner
+        planner = viewed_planner(plan_pruned, goal, panel, live.hub)
+        on_bp = bp_hook(panel, live.hub, scheme)
     if run:
-        result = await execute(agent, model, history, event, goal, horizon, budget)
+        result = await execute(agent, model, history, event, goal, horizon, budget,
+                               planner=planner, on_bp=on_bp)
         out.update(result.as_dict())
     else:
-        plan = plan_pruned(model, history, np.array([*event.s, event.d]), goal, horizon)
+        plan = planner(model, history, np.array([*event.s, event.d]), goal, horizon)
         out.update({"program": list(plan.program) if plan else [],
                     "predicted": [describe(goal, y) for y in plan.predicted] if plan else [],
                     "cost": plan.cost if plan else None})
@@ -59,7 +81,7 @@ async def plan_run(model: Forecaster, scheme: SymbolScheme, agent: BranchingAgen
 async def plan(model_path: Path, goal: str = "green-reached", sim: str | None = None,
                port: str | None = None, camera: str | None = None, speed: float = 1.0,
                run: bool = False, horizon: int = 5, budget: int = 8, warmup: int = 0,
-               seed: int = 0) -> dict[str, Any]:
+               seed: int = 0, view: str | None = None) -> dict[str, Any]:
     """`plan_run` with the model file's network on the simulated arena `sim`, or on the robot
     at `port` with its `camera`. Everything is checked before a wheel turns."""
     from controller.efsm.data.symbols import SymbolScheme, parse_goal
@@ -75,6 +97,11 @@ async def plan(model_path: Path, goal: str = "green-reached", sim: str | None = 
         raise InputError(f"--goal: {exc}") from None
     truth = sim_truth(sim, seed) if sim is not None else None
     agent = truth.agent if truth is not None else robot_agent(str(port), str(camera), speed)
-    async with agent:
+    live = None
+    if view is not None:
+        from controller.view.live import LiveView
+        live = LiveView.for_agent(view, agent, getattr(agent.robot, "world", None),
+                                  f"sim:{sim}" if sim is not None else f"serial:{port}")
+    async with live or contextlib.nullcontext(), agent:
         return await plan_run(model, scheme, agent, truth, goal, horizon, budget, warmup, seed,
-                              run)
+                              run, live)

@@ -18,7 +18,7 @@ from controller.view.state import Json
 
 Builder = Callable[[], Json]
 #: what a hook adds to every snapshot, by key (e.g. "efsm", "sim"); None leaves the key out
-Panel = Callable[[], Json | None]
+Panel = Callable[[], Any]
 
 
 class Hub:

@@ -81,6 +81,8 @@ class LiveView:
         self.hub.panels["loop"] = lambda: ({"ended": self.observer.ended}
                                            if self.observer.ended else None)
         self.efsm: EfsmPanel | None = None
+        self.note: str | None = None  # shown above everything (e.g. what is not shown)
+        self.hub.panels["note"] = lambda: self.note
         self.server = ViewServer({"": self.hub}, host, port)
         self.announce = announce
 
@@ -120,9 +122,12 @@ class LiveView:
         self.observer.muted = True
         if self.clock is not None:
             self.clock.muted = True
+        self.note = "the simulator is trying what-ifs for the ground truth (not shown)"
+        self.hub.touch()
         try:
             yield
         finally:
+            self.note = None
             self.observer.muted = False
             if self.clock is not None:
                 self.clock.muted = False

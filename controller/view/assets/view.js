@@ -118,6 +118,7 @@ function showStep(s) {
     (s.loop && s.loop.ended ? " (ended: " + s.loop.ended + ")" : "");
   el("command").textContent = s.command ? "left " + s.command[0] + ", right " + s.command[1] : "–";
   el("encoders").textContent = s.encoders ? s.encoders[0] + ", " + s.encoders[1] : "–";
+  el("note").textContent = s.note || "";
   el("missed").textContent = s.missed === undefined ? "–" : String(s.missed);
   showIR(s.ir);
   showCamera(s.frame, s.blobs);
