@@ -69,3 +69,9 @@ def test_ci_runs_the_readme_test_command() -> None:
     assert "make test" in ci.split("# The README's test command:")[1]
     readme = (ROOT / "README.md").read_text()
     assert "make test" in readme.split("\n## ")[0] + readme.split("\n## ")[1]
+
+
+def test_services_install_debians_chromium_and_download_no_browser(project: Path) -> None:
+    plan = _dry_run(project, "services")
+    assert "command -v chromium" in plan and "apt-get install -y -qq chromium" in plan
+    assert "playwright install" not in plan

@@ -8,7 +8,7 @@ exit codes: `controller.cli.app`.
 """
 
 # Subcommand modules register on import: khepera sim, conformance, doctor, rl, arena, config,
-# efsm, run (and replay), plan, demo.
+# efsm, run (and replay), plan, demo, view.
 from controller.cli import (  # noqa: F401
     arena,
     config,
@@ -20,6 +20,7 @@ from controller.cli import (  # noqa: F401
     rl,
     run,
     sim,
+    view,
 )
 from controller.cli.app import app
 
