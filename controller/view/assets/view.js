@@ -71,6 +71,21 @@ function receive(msg) {
   draw();
 }
 
+// The camera frame is decoded at most once per animation frame, whatever the snapshot rate.
+let pendingFrame = null;
+function queueFrame(frame, blobs) {
+  if (!frame) return;
+  const first = pendingFrame === null;
+  pendingFrame = [frame, blobs];
+  if (first) {
+    requestAnimationFrame(() => {
+      const [f, b] = pendingFrame;
+      pendingFrame = null;
+      showCamera(f, b);
+    });
+  }
+}
+
 function showScene(scene) {
   const where = scene.arena ? "arena " + scene.arena.name : "no arena (hardware)";
   el("title").textContent = (scene.robot_id ? scene.robot_id + " · " : "") + scene.source +
@@ -121,38 +136,49 @@ function showStep(s) {
   el("note").textContent = s.note || "";
   el("missed").textContent = s.missed === undefined ? "–" : String(s.missed);
   showIR(s.ir);
-  showCamera(s.frame, s.blobs);
+  queueFrame(s.frame, s.blobs);
   showSim(s.sim);
   showEfsm(s.efsm);
   showRL(s.rl);
 }
 
-function bar(name, value, max, cls) {
-  const row = document.createElement("div");
-  row.className = "bar";
+// Bars are made once per box and then updated in place: a page costs the machine (often the
+// robot's own) little CPU per snapshot.
+function bars(box, names, cls) {
+  if (box.childElementCount !== names.length || box.dataset.names !== names.join()) {
+    box.replaceChildren();
+    box.dataset.names = names.join();
+    for (const name of names) {
+      const row = document.createElement("div");
+      row.className = "bar";
+      row.innerHTML = '<span class="name"></span><span class="track"><span class="fill ' +
+        (cls || "") + '"></span></span><span class="value"></span>';
+      row.querySelector(".name").textContent = name;
+      row.querySelector(".fill").style.display = "block";
+      box.append(row);
+    }
+  }
+  return [...box.children];
+}
+
+function setBar(row, value, max) {
   const frac = Math.max(0, Math.min(1, value / max));
-  row.innerHTML = '<span class="name"></span><span class="track"><span class="fill ' +
-    (cls || "") + '"></span></span><span class="value"></span>';
-  row.querySelector(".name").textContent = name;
   row.querySelector(".fill").style.width = (100 * frac).toFixed(1) + "%";
-  row.querySelector(".fill").style.display = "block";
-  row.querySelector(".value").textContent = typeof value === "number" && !Number.isInteger(value)
-    ? value.toFixed(3) : String(value);
-  return row;
+  row.querySelector(".value").textContent = Number.isInteger(value) ? String(value)
+    : value.toFixed(3);
+  row.dataset.value = String(value);
 }
 
 function showIR(ir) {
   const box = el("ir");
-  box.replaceChildren();
   if (!ir) {
+    box.replaceChildren();
     box.textContent = "no reading yet";
     return;
   }
-  ir.forEach((v, i) => {
-    const row = bar("IR " + i, v, 1023);
+  bars(box, ir.map((_, i) => "IR " + i)).forEach((row, i) => {
     row.dataset.sensor = String(i);
-    row.dataset.value = String(v);
-    box.append(row);
+    setBar(row, ir[i], 1023);
   });
 }
 
@@ -202,6 +228,9 @@ function showEfsm(efsm) {
     " · re-plans " + efsm.replans + " · mispredictions " + efsm.mispredictions +
     " · BPs " + efsm.count;
   const table = el("bps");
+  const key = JSON.stringify(efsm.bps.slice(-12));
+  if (table.dataset.key === key) return;  // unchanged since the last snapshot
+  table.dataset.key = key;
   table.replaceChildren();
   const head = table.insertRow();
   for (const h of ["#", "kind", "symbol", "d", "predicted", "decision"]) {
@@ -223,16 +252,12 @@ function showEfsm(efsm) {
 function showRL(rl) {
   if (!rl) return;
   el("rl-box").hidden = false;
-  const box = el("rl");
-  box.replaceChildren();
   const names = ["forward", "left", "right"];
   const top = Math.max(1e-9, ...rl.q.map(Math.abs));
-  const act = document.createElement("div");
-  act.className = "note";
-  act.textContent = "activation: collision module " + rl.act_c.toFixed(3) +
+  el("rl-note").textContent = "activation: collision module " + rl.act_c.toFixed(3) +
     ", approach module " + rl.act_a.toFixed(3) + " · action " + names[rl.action];
-  box.append(act);
-  rl.q.forEach((q, i) => box.append(bar("Q " + names[i].slice(0, 1), q, top, "q")));
+  bars(el("rl"), names.map((n) => "Q " + n.slice(0, 1)), "q")
+    .forEach((row, i) => setBar(row, rl.q[i], top));
 }
 
 // --- the arena -------------------------------------------------------------------------
