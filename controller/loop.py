@@ -167,6 +167,11 @@ class ControlLoop:
             self._stop_reason = reason
 
     @property
+    def stopping(self) -> bool:
+        """A stop was requested: the run ends after the current step."""
+        return self._stop_reason is not None
+
+    @property
     def last_command(self) -> WheelCommand | None:
         return self._last_command
 

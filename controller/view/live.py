@@ -103,6 +103,8 @@ class LiveView:
         loop.observers.append(view.observer)
         if world is not None:
             loop.clock = view._pace(loop.clock)
+            assert view.clock is not None
+            view.clock.released = lambda: loop.stopping
         return view
 
     @classmethod

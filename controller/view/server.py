@@ -27,6 +27,9 @@ from protocol.errors import KheperaError
 
 log = logging.getLogger(__name__)
 MAX_HZ = 30.0  # snapshots per second and page, at most
+# Generous: lock-step training or the ground truth's rollouts may hold the event loop for many
+# seconds, and a page must not be dropped for that.
+HEARTBEAT_S = 120.0
 ASSETS = {"index.html": "text/html", "view.js": "text/javascript", "view.css": "text/css"}
 
 
@@ -159,7 +162,7 @@ class ViewServer:
     async def _websocket(self, request: web.Request) -> web.StreamResponse:
         hub = self._hub(request)
         # uncompressed: a snapshot is small and deflating it would cost the loop CPU time
-        ws = web.WebSocketResponse(heartbeat=10.0, compress=False)
+        ws = web.WebSocketResponse(heartbeat=HEARTBEAT_S, compress=False)
         await ws.prepare(request)
         self._sockets.add(ws)
         self.pages += 1

@@ -15,7 +15,9 @@ snapshots of `khepera sim` (which has no control loop of its own).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from controller.view.hub import Hub
@@ -29,6 +31,7 @@ if TYPE_CHECKING:
 
 SNAPSHOT_HZ = 25.0  # `khepera sim`: snapshots per wall second
 MAX_LAG_S = 0.5  # a paced run this far behind real time (a slow machine) re-anchors
+RELEASE_POLL_S = 0.1  # a paused run looks this often whether it is to stop
 
 
 class PacedClock:
@@ -41,6 +44,8 @@ class PacedClock:
         self._steps = 0  # periods granted while paused
         self._wake = asyncio.Event()
         self._anchor: tuple[float, float] | None = None  # (simulated, wall) time
+        #: True when the run is to end: a paused run then goes on to its stop (Ctrl-C)
+        self.released: Callable[[], bool] = lambda: False
 
     def now(self) -> float:
         return self.inner.now()
@@ -51,9 +56,12 @@ class PacedClock:
         await self.inner.sleep_until(deadline)
 
     async def _pace(self, deadline: float) -> None:
-        while self.paused and self._steps == 0:
+        while self.paused and self._steps == 0 and not self.released():
             self._wake.clear()
-            await self._wake.wait()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._wake.wait(), RELEASE_POLL_S)
+        if self.released():
+            return
         if self.paused:
             self._steps -= 1
             self._anchor = None

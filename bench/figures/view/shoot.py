@@ -21,7 +21,7 @@ from controller.loop import ControlLoop
 from controller.view.live import LiveView
 
 HERE = Path(__file__).resolve().parent
-SIZE = {"width": 1060, "height": 720}
+SIZE = {"width": 1060, "height": 980}
 
 
 async def wall_follow(browser: Any, seconds: float) -> None:
@@ -67,8 +67,11 @@ async def plan(browser: Any, model: Path, seconds: float) -> None:
     give_up = loop.time() + seconds
     while not task.done() and loop.time() < give_up:
         shot = await page.screenshot()
-        live = await page.evaluate("() => document.getElementById('view').dataset.connected")
-        if live == "1" and not task.done():
+        data = await page.evaluate("() => Object.assign({}, "
+                                   "document.getElementById('view').dataset)")
+        print(round(loop.time(), 1), data.get("connected"), data.get("step"),
+              data.get("efsmCount"), flush=True)
+        if data.get("connected") == "1" and not task.done():
             last = shot
         await asyncio.sleep(1.0)
     if last is not None:

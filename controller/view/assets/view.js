@@ -54,8 +54,11 @@ function send(message) {
 
 function receive(msg) {
   if (msg.type === "scene") {
+    // a reconnection to the same run keeps the trail; another arena or source clears it
+    const same = state.scene && JSON.stringify(state.scene.arena) === JSON.stringify(msg.arena) &&
+      state.scene.source === msg.source;
     state.scene = msg;
-    state.trail = [];
+    if (!same) state.trail = [];
     state.scenes += 1;
     view.dataset.scenes = String(state.scenes);
     showScene(msg);
@@ -127,7 +130,8 @@ function showStep(s) {
   view.dataset.poseY = String(s.pose[1]);
   view.dataset.poseTheta = String(s.pose[2]);
   view.dataset.ir = s.ir ? s.ir.join(",") : "";
-  el("t").textContent = fmt(s.t, 2) + " s";
+  el("t").textContent = fmt(s.t, 2) + " s" + (s.sim && s.sim.time !== s.t
+    ? " (world " + fmt(s.sim.time, 2) + " s)" : "");
   el("stepno").textContent = String(s.step);
   el("behaviour").textContent = s.behaviour + (s.phase ? " / " + s.phase : "") +
     (s.loop && s.loop.ended ? " (ended: " + s.loop.ended + ")" : "");
@@ -221,6 +225,8 @@ function showSim(sim) {
 function showEfsm(efsm) {
   if (!efsm) return;
   el("efsm-box").hidden = false;
+  view.dataset.efsmCount = String(efsm.count);
+  view.dataset.replans = String(efsm.replans);
   const plan = el("plan");
   const predicted = efsm.predicted.map((p) => p.symbol + " d=" + fmt(p.d, 2)).join(", ");
   plan.textContent = (efsm.goal ? "goal " + efsm.goal + " · " : "") +
@@ -354,7 +360,9 @@ function drawRobot(tf, pose, ir, scene) {
     ctx.font = "10px system-ui, sans-serif";
     ctx.textAlign = "center";
     ctx.textBaseline = "middle";
-    ctx.fillText(String(v), lx, ly);
+    // kept inside the canvas: a robot against the outer wall still shows every reading
+    ctx.fillText(String(v), Math.min(canvas.width - 10, Math.max(10, lx)),
+      Math.min(canvas.height - 6, Math.max(6, ly)));
   });
   const [px, py] = tf.px(x, y);
   const r = Math.max(4, scene.robot.radius * tf.scale);
