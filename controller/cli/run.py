@@ -151,7 +151,8 @@ def run(
     name = settings.behaviour
     telemetry_url = settings.mqtt.url
     rig = build_rig(sim, settings, "robot" in sources, seed, want_camera=name in
-                    CAMERA_BEHAVIOURS or frames or telemetry_url is not None)
+                    CAMERA_BEHAVIOURS or frames or telemetry_url is not None
+                    or view is not None)
     try:
         chosen = make_behaviour(name, rig.robot.model, model_files(settings))
     except ValueError as exc:
