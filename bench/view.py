@@ -2,11 +2,12 @@
 
 A wall-follow loop drives `khepera sim` over its pty (paced at `--baud`), on wall-clock time,
 in the same process and event loop as the live view's server; headless Chromium pages
-(Debian's /usr/bin/chromium through Playwright) watch it. Per condition (no view; the view
+(Debian's /usr/bin/chromium, one process per page) watch it. Per condition (no view; the view
 served, no page; 1 page; 4 pages) it prints the loop's missed deadlines, the step-interval
 error (p50, p99, max) and the snapshots each page received per second, then one JSON line.
 
     .venv/bin/python bench/view.py [--seconds 20] [--period 0.05] [--baud 38400]
+                                   [--nice-browser] [--only "no view" "4 pages"]
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import asyncio
 import json
 import os
 import shutil
+import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -47,20 +49,30 @@ class Times:
 
 
 async def condition(link: str, baud: int, period: float, seconds: float, pages: int | None,
-                    browser: Any) -> dict[str, Any]:
+                    chromium: str) -> dict[str, Any]:
     robot = SerialRobot(link, baud=baud)
     times = Times()
     loop = ControlLoop(robot, make_behaviour("wall-follow", robot.model), period=period,
                        observers=[times])
-    opened = []
+    browsers: list[subprocess.Popen[bytes]] = []
     view = None
+    folder = Path(tempfile.mkdtemp())
     if pages is not None:
         view = LiveView.for_loop("127.0.0.1:0", loop, None, "bench", announce=lambda s: None)
         await view.__aenter__()
-        for _ in range(pages):
-            page = await browser.new_page()
-            await page.goto(view.server.url)
-            opened.append(page)
+        # Each page is its own headless Chromium, another program as a user's browser is;
+        # nothing of it runs in the loop's process.
+        for i in range(pages):
+            browsers.append(subprocess.Popen(
+                [chromium, "--headless=new", "--no-sandbox", "--disable-gpu",
+                 f"--user-data-dir={folder / str(i)}", view.server.url],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        for _ in range(600):
+            if view.hub.clients == pages:
+                break
+            await asyncio.sleep(0.1)
+        else:
+            raise RuntimeError(f"only {view.hub.clients} of {pages} pages connected")
     try:
         sent0 = view.hub.sent if view else 0
         cpu0, wall0 = time.process_time(), time.monotonic()
@@ -68,10 +80,13 @@ async def condition(link: str, baud: int, period: float, seconds: float, pages: 
         cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
         sent = (view.hub.sent - sent0) if view else 0
     finally:
-        for page in opened:
-            await page.close()
+        for browser in browsers:
+            browser.terminate()
+        for browser in browsers:
+            browser.wait(10)
         if view is not None:
             await view.__aexit__(None, None, None)
+        shutil.rmtree(folder, ignore_errors=True)
     err = np.diff(np.array(times.t)) - period
     return {"steps": summary.steps, "missed": summary.missed_deadlines,
             "p50_ms": round(float(np.percentile(err, 50)) * 1000, 2),
@@ -83,24 +98,23 @@ async def condition(link: str, baud: int, period: float, seconds: float, pages: 
 
 
 async def run_all(link: str, args: argparse.Namespace) -> dict[str, Any]:
-    from playwright.async_api import async_playwright
-
     chromium = shutil.which("chromium") or "/usr/bin/chromium"
+    if args.nice_browser:
+        # the browser at the lowest CPU priority, as if the page were on another machine
+        wrapper = Path(tempfile.mkdtemp()) / "chromium"
+        wrapper.write_text(f'#!/bin/sh\nexec nice -n 19 {chromium} "$@"\n')
+        wrapper.chmod(0o755)
+        chromium = str(wrapper)
     results: dict[str, Any] = {}
-    async with async_playwright() as p:
-        browser = await p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
-        try:
-            for name, pages in CONDITIONS:
-                results[name] = await condition(link, args.baud, args.period, args.seconds,
-                                                pages, browser)
-                r = results[name]
-                rate = "" if r["updates_per_page_s"] is None else \
-                    f"{r['updates_per_page_s']:7.1f}/s"
-                print(f"{name:>14} {r['steps']:6d} {r['missed']:6d} {r['p50_ms']:7.2f}ms "
-                      f"{r['p99_ms']:7.2f}ms {r['max_ms']:7.2f}ms {rate:>9} "
-                      f"{100 * r['loop_process_cpu']:6.1f}% {r['load_1min']:6.2f}", flush=True)
-        finally:
-            await browser.close()
+    for name, pages in CONDITIONS:
+        if args.only and name not in args.only:
+            continue
+        results[name] = r = await condition(link, args.baud, args.period, args.seconds,
+                                            pages, chromium)
+        rate = "" if r["updates_per_page_s"] is None else f"{r['updates_per_page_s']:7.1f}/s"
+        print(f"{name:>14} {r['steps']:6d} {r['missed']:6d} {r['p50_ms']:7.2f}ms "
+              f"{r['p99_ms']:7.2f}ms {r['max_ms']:7.2f}ms {rate:>9} "
+              f"{100 * r['loop_process_cpu']:6.1f}% {r['load_1min']:6.2f}", flush=True)
     return results
 
 
@@ -109,11 +123,14 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0, help="per condition")
     parser.add_argument("--period", type=float, default=0.05, help="control period, s")
     parser.add_argument("--baud", type=int, default=38400)
+    parser.add_argument("--nice-browser", action="store_true",
+                        help="run Chromium under nice -n 19")
+    parser.add_argument("--only", nargs="*", help="conditions to run (by name)")
     args = parser.parse_args()
     print(f"machine: {_bench.machine()}")
     print(f"loop: wall-follow over a khepera sim pty at {args.baud} baud, period "
           f"{args.period * 1000:g} ms, {args.seconds:g} s per condition; pages: headless "
-          "Chromium")
+          f"Chromium{' under nice -n 19' if args.nice_browser else ''}")
     print(f"{'condition':>14} {'steps':>6} {'missed':>6} {'p50 err':>9} {'p99 err':>9} "
           f"{'max err':>9} {'per page':>9} {'cpu':>7} {'load':>6}")
     print("(per page: snapshots each page received a second, at most one per step and 30/s; "
@@ -126,6 +143,7 @@ def main() -> None:
         finally:
             emu.stop()
     print(json.dumps({"bench": "view", "period_s": args.period, "baud": args.baud,
+                      "nice_browser": args.nice_browser,
                       "seconds": args.seconds, "conditions": results}))
 
 

@@ -8,6 +8,7 @@ from typing import Any
 
 import pytest
 
+from tests.conftest import PROBE_OWN_PROCESSES, on_time
 from tests.view.conftest import dataset, wait_for, watched_run
 
 pytestmark = pytest.mark.slow
@@ -91,7 +92,30 @@ async def test_several_pages_watch_at_once_and_a_closed_one_is_dropped(browser: 
             await asyncio.sleep(0.1)
         assert run.view.hub.clients == 2
         before = [int((await dataset(p))["seq"]) for p in pages[1:]]
-        await asyncio.sleep(1.0)
+        await asyncio.sleep(0.5)
         after = [int((await dataset(p))["seq"]) for p in pages[1:]]
-    # at least 20 updates a second reach each page still open
-    assert all(b - a >= 20 for a, b in zip(before, after, strict=True)), (before, after)
+    assert all(b > a for a, b in zip(before, after, strict=True))  # the others still update
+
+
+async def test_each_of_several_pages_gets_at_least_20_updates_a_second(browser: Any) -> None:
+    async with watched_run("braitenberg") as run:
+        assert run.view.clock is not None
+        run.view.clock.set_speed(4.0)  # 80 steps a second: more than the pages are sent
+        pages = [await browser.new_page() for _ in range(2)]
+        for page in pages:
+            await page.goto(run.url)
+            await wait_for(page, "Number(d.seq) > 0")
+
+        async def rates() -> list[float]:
+            """Snapshots each page received a second, over 2 s."""
+            clock = asyncio.get_running_loop().time
+            before = [await p.evaluate("() => window.khepera.snapshots") for p in pages]
+            started = clock()
+            await asyncio.sleep(2.0)
+            after = [await p.evaluate("() => window.khepera.snapshots") for p in pages]
+            seconds = clock() - started
+            return [(b - a) / seconds for a, b in zip(before, after, strict=True)]
+
+        # the browser's renderer and GPU processes run beside the test's own
+        per_page = await on_time(rates, own_processes=PROBE_OWN_PROCESSES + 2)
+    assert all(rate >= 20.0 for rate in per_page), per_page
