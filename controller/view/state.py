@@ -81,10 +81,13 @@ def step_json(record: StepRecord, true_pose: tuple[float, float, float] | None) 
 
 def rl_json(decision: Any) -> Json | None:
     """An RL behaviour's last decision (`controller.rl.policy.Decision`), duck-typed so the
-    view does not import the RL package."""
+    view does not import the RL policy (only its action names)."""
     if decision is None or not hasattr(decision, "q"):
         return None
-    return {"action": int(decision.action), "q": _floats(decision.q),
+    from controller.rl.actions import Action  # the page names the actions in their order
+
+    return {"action": int(decision.action), "actions": [a.name.lower() for a in Action],
+            "q": _floats(decision.q),
             "q_c": _floats(decision.q_c), "q_a": _floats(decision.q_a),
             "act_c": float(decision.act_c), "act_a": float(decision.act_a)}
 

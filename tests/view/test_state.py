@@ -69,6 +69,8 @@ def test_rl_snapshot_has_the_three_q_values_and_activations() -> None:
     out = rl_json(d)
     assert out is not None
     assert out["q"] == [-1.0, 0.5, 0.25] and out["action"] == 2 and out["act_c"] == 0.7
+    # in the order of the policy's Q-values: Action.LEFT = 0, FORWARD = 1, RIGHT = 2
+    assert out["actions"] == ["left", "forward", "right"]
     assert rl_json(None) is None and rl_json(object()) is None
 
 

@@ -5,7 +5,8 @@
 Runs the real commands with `--view` and photographs their page: `wall-follow.png` is
 `khepera run --sim default --behaviour wall-follow` after `--wall-seconds` at 4× real time,
 `plan.png` is `khepera plan --sim efsm --execute` at 4× real time, the last picture taken while
-the run was still live (its page closes with it).
+the run was still live (its page closes with it); with `--rl-model`, `rl.png` is `khepera run
+--behaviour rl --sim e2` after `--wall-seconds`.
 """
 
 from __future__ import annotations
@@ -74,6 +75,8 @@ async def main() -> None:
     parser.add_argument("--model", type=Path, required=True, help="an EFSM model file")
     parser.add_argument("--wall-seconds", type=float, default=30.0)
     parser.add_argument("--plan-seconds", type=float, default=400.0)
+    parser.add_argument("--rl-model", type=Path, help="also rl.png: `khepera run --behaviour "
+                        "rl` on e2 with this model (`khepera rl train --arena e2 ...`)")
     args = parser.parse_args()
     chromium = shutil.which("chromium") or "/usr/bin/chromium"
     async with async_playwright() as p:
@@ -83,6 +86,10 @@ async def main() -> None:
                                   "--no-status"], HERE / "wall-follow.png", args.wall_seconds)
             await shoot(browser, ["plan", "--model", str(args.model), "--sim", "efsm",
                                   "--execute"], HERE / "plan.png", args.plan_seconds)
+            if args.rl_model is not None:
+                await shoot(browser, ["run", "--behaviour", "rl", "--model",
+                                      str(args.rl_model), "--sim", "e2", "--no-status"],
+                            HERE / "rl.png", args.wall_seconds)
         finally:
             await browser.close()
 

@@ -5,7 +5,8 @@
 "use strict";
 
 const TRAIL_POINTS = 3000;
-const RAY_MM = 60;          // drawn length of an IR ray (its reading is the label and colour)
+const RAY_RADII = 1.7;      // drawn length of an IR ray in body radii (60 mm on a Khepera II);
+                            // its reading is the label and the colour
 const JUMP_MM = 80;         // a pose this far from the last one starts a new trail piece
 const el = (id) => document.getElementById(id);
 const view = el("view");
@@ -166,8 +167,11 @@ function bars(box, names, cls) {
 }
 
 function setBar(row, value, max) {
-  const frac = Math.max(0, Math.min(1, value / max));
-  row.querySelector(".fill").style.width = (100 * frac).toFixed(1) + "%";
+  // a negative value (a Q-value) is drawn by its size, in another colour
+  const frac = Math.max(0, Math.min(1, Math.abs(value) / max));
+  const fill = row.querySelector(".fill");
+  fill.style.width = (100 * frac).toFixed(1) + "%";
+  fill.classList.toggle("negative", value < 0);
   row.querySelector(".value").textContent = Number.isInteger(value) ? String(value)
     : value.toFixed(3);
   row.dataset.value = String(value);
@@ -258,12 +262,14 @@ function showEfsm(efsm) {
 function showRL(rl) {
   if (!rl) return;
   el("rl-box").hidden = false;
-  const names = ["forward", "left", "right"];
+  const names = rl.actions;
   const top = Math.max(1e-9, ...rl.q.map(Math.abs));
   el("rl-note").textContent = "activation: collision module " + rl.act_c.toFixed(3) +
     ", approach module " + rl.act_a.toFixed(3) + " · action " + names[rl.action];
-  bars(el("rl"), names.map((n) => "Q " + n.slice(0, 1)), "q")
-    .forEach((row, i) => setBar(row, rl.q[i], top));
+  bars(el("rl"), names, "q").forEach((row, i) => {
+    setBar(row, rl.q[i], top);
+    row.classList.toggle("chosen", i === rl.action);
+  });
 }
 
 // --- the arena -------------------------------------------------------------------------
@@ -340,6 +346,8 @@ function drawRobot(tf, pose, ir, scene) {
   const [x, y, th] = pose;
   const c = Math.cos(th), s = Math.sin(th);
   const toWorld = (bx, by) => [x + c * bx - s * by, y + s * bx + c * by];
+  const RAY_MM = RAY_RADII * scene.robot.radius;
+  const LABEL_MM = 0.4 * scene.robot.radius;
   // IR rays: from each sensor along its axis, red as the reading nears 1023
   scene.robot.ir.forEach(([sx, sy, deg], i) => {
     const a = deg * Math.PI / 180;
@@ -354,8 +362,8 @@ function drawRobot(tf, pose, ir, scene) {
     ctx.moveTo(...tf.px(wx, wy));
     ctx.lineTo(...tf.px(tx, ty));
     ctx.stroke();
-    const [lx, ly] = tf.px(...toWorld(sx + (RAY_MM + 14) * Math.cos(a),
-      sy + (RAY_MM + 14) * Math.sin(a)));
+    const [lx, ly] = tf.px(...toWorld(sx + (RAY_MM + LABEL_MM) * Math.cos(a),
+      sy + (RAY_MM + LABEL_MM) * Math.sin(a)));
     ctx.fillStyle = "#333";
     ctx.font = "10px system-ui, sans-serif";
     ctx.textAlign = "center";
