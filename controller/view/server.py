@@ -196,7 +196,12 @@ class ViewServer:
                                         "robot_key": _key(self.hubs, hub)})
                     async with lock:
                         await ws.send_str(scene)
-                latest = hub.text()
+                try:
+                    latest = hub.text()
+                except ValueError as exc:  # a NaN or infinity in a snapshot: skip that one
+                    log.warning("view: snapshot %d not sent: %s", hub.version, exc)
+                    version = hub.version
+                    continue
                 if latest is not None and latest[0] > version:
                     version = latest[0]
                     started = time.monotonic()

@@ -103,3 +103,18 @@ def test_placing_the_robot_inside_a_wall_is_refused() -> None:
     assert world.pose == before
     place(world, Place(cmd="place", x=before[0] + 30, y=before[1]))
     assert world.pose[0] == pytest.approx(before[0] + 30)
+
+
+async def test_a_snapshot_that_is_not_json_is_skipped_and_the_next_one_sent() -> None:
+    from aiohttp import ClientSession
+
+    from controller.view.server import ViewServer
+
+    hub = Hub({"type": "scene"})
+    hub.publish(lambda: {"type": "step", "x": float("nan")})
+    async with ViewServer({"": hub}, "127.0.0.1", 0) as server, ClientSession() as session, \
+            session.ws_connect(server.url + "ws") as ws:
+        assert json.loads((await ws.receive()).data)["type"] == "scene"
+        hub.publish(lambda: {"type": "step", "x": 1.0})
+        message = json.loads((await asyncio.wait_for(ws.receive(), 5)).data)
+    assert message == {"type": "step", "x": 1.0, "seq": 2}
