@@ -24,7 +24,7 @@ from protocol.errors import KheperaError
 from protocol.robot_model import PRESETS, RobotModelError, load_robot_model
 
 ARENA_VERSION = 1
-SHIPPED_ARENAS = ("default", "e1", "e2", "efsm")
+SHIPPED_ARENAS = ("default", "e1", "e2", "efsm", "chapter")
 MAX_COORD = 100_000.0  # 100 m in mm: far beyond any table a Khepera drives on
 MAX_SIZE = 10_000.0
 

@@ -19,6 +19,8 @@ import typer
 from controller.cli.app import app, run_async
 from protocol.files import check_output_path
 
+REGIME_HELP = ("default: the project's methods; chapter: the chapter's (explore: random, 101 "
+               "BPs, refractory off; train: plain batch gradient descent, 5,000 iterations)")
 SPEED_HELP = ("with --port: robot seconds per wall second, to match `khepera sim --speed` "
               "(1 on hardware)")
 
@@ -44,9 +46,24 @@ def explore_cmd(
     policy: Annotated[str, typer.Option(help="decisions: random | balanced | uncertain")
                       ] = "balanced",
     seed: Annotated[int, typer.Option()] = 0,
+    regime: Annotated[str, typer.Option(help=REGIME_HELP)] = "default",
 ) -> None:
     """Explore while the map trains on-line, until its own prediction error says it has
-    learned enough (or --branching-points N); Ctrl-C keeps every BP recorded so far."""
+    learned enough (or --branching-points N); Ctrl-C keeps every BP recorded so far.
+    --regime chapter: the chapter's random decisions at 101 BPs (or --branching-points N),
+    no on-line training, the re-observation refractory off."""
+    from controller.experiments.chapter import (
+        CHAPTER_BRANCHING_POINTS,
+        chapter_explore_run,
+        check_regime,
+    )
+
+    if check_regime(regime) == "chapter":
+        data = run_async(chapter_explore_run(
+            out, seed, arena, port, camera, speed,
+            branching_points or CHAPTER_BRANCHING_POINTS, progress=True))
+        typer.echo(f"wrote {len(data)} branching points to {out} (chapter regime)")
+        return
     from controller.experiments.efsm import explore_run
 
     data = run_async(explore_run(out, branching_points, seed, arena=arena, port=port,
@@ -83,12 +100,16 @@ def train_cmd(
     min_gap: Annotated[float, typer.Option(help="re-observation gap, normalised d")] = 0.1,
     members: Annotated[int, typer.Option(min=1, help="Elman: networks trained from different "
                                          "seeds, the best in closed loop kept")] = 8,
+    regime: Annotated[str, typer.Option(help=REGIME_HELP)] = "default",
 ) -> None:
-    """Preprocess (drop re-observations) and train by batch gradient descent on the MSE."""
+    """Preprocess (drop re-observations) and train by batch gradient descent on the MSE.
+    --regime chapter: one Elman network, plain gradient descent on the whole sequence."""
+    from controller.experiments.chapter import check_regime
     from controller.experiments.efsm import train_run
 
+    check_regime(regime)
     trained = train_run(data, out, iterations, hidden, kind, seed, min_gap, members,
-                        progress=True, on_preprocessed=lambda r: typer.echo(
+                        progress=True, regime=regime, on_preprocessed=lambda r: typer.echo(
                             f"preprocessing: {r.before} → {r.after} branching points"))
     fit = trained.fit
     score = fit.closed_loop[fit.selected] if fit.closed_loop else None

@@ -29,13 +29,16 @@ def plan_cmd(
     budget: Annotated[int, typer.Option(min=1, help="most decisions executed")] = 8,
     warmup: Annotated[int, typer.Option(min=0, help="random BPs before planning")] = 0,
     seed: Annotated[int, typer.Option()] = 0,
+    from_start: Annotated[bool, typer.Option(
+        "--from-start", help="plan from the arena's start pose (the chapter's example)")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:
     """Find the least costly motor program to the goal; --execute drives it."""
     from controller.experiments.plan import plan
 
     out = run_async(plan(model_path, goal, sim, port, camera, speed, run, horizon, budget,
-                         warmup, seed))
+                         warmup, seed, from_start))
     if as_json:
         typer.echo(json.dumps(out, indent=1))
         return

@@ -1,9 +1,11 @@
 """The EFSM figures as PNG: the true graph (the chapter's Figure 12), the tree of predicted
-programs (Figure 13) and an executed path drawn on the arena. Written atomically."""
+programs (Figure 13: length 5, beginning with 1, 16 leaves, unclear outputs E) and an executed
+path drawn on the arena. Written atomically."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -64,38 +66,71 @@ def draw_graph(graph: EfsmGraph, positions: dict[str, tuple[float, float, float]
     _save(fig, path)
 
 
-def draw_tree(model: Forecaster, history: FloatArray, current: FloatArray,
-              scheme: SymbolScheme, path: Path, depth: int = 4, first: int = 1) -> None:
-    """Predicted programs beginning with `first`; arcs 'decision, d, output' (E = unclear)."""
-    fig, ax = plt.subplots(figsize=(11, 7))
-    roll = model.start(history, current)
-    y = roll.step(np.array([first], dtype=np.int64))
-    levels = [(roll, [(0.0, first)], y)]  # per depth: rollout, (y position, decision), outputs
-    nodes: list[tuple[int, float, float, int, FloatArray]] = [(1, 0.0, 0.0, first, y[0])]
-    for level in range(2, depth + 1):
-        prev_roll, prev_pos, _ = levels[-1]
-        n = len(prev_pos)
-        r = prev_roll.select(np.repeat(np.arange(n), 2))
-        dec = np.tile(np.array([0, 1], dtype=np.int64), n)
-        out = r.step(dec)
-        spread = 2.0 ** (depth - level)
-        pos = [(prev_pos[i // 2][0] + (spread if dec[i] else -spread), int(dec[i]))
-               for i in range(2 * n)]
-        for i in range(2 * n):
-            nodes.append((level, pos[i][0], prev_pos[i // 2][0], int(dec[i]), out[i]))
-        levels.append((r, pos, out))
+@dataclass(frozen=True)
+class TreeNode:
+    """One arc of the tree of predicted programs: the program up to it and what it predicts."""
+
+    program: tuple[int, ...]
+    d: float  # predicted distance of the arc's last decision
+    symbol: str  # predicted output; E = unclear
+
+
+def program_tree(model: Forecaster, history: FloatArray, current: FloatArray,
+                 scheme: SymbolScheme, depth: int = 5, first: int = 1) -> list[TreeNode]:
+    """Every prefix of the 2^(depth−1) programs of length `depth` beginning with `first`,
+    predicted closed loop, in breadth-first order (the chapter's Figure 13: depth 5, 16
+    leaves)."""
+    if depth < 1 or first not in (0, 1):
+        raise ValueError(f"depth {depth} must be ≥ 1 and first {first} 0 or 1")
     n_s = len(scheme.channels)
-    for level, yy, parent, a, out in nodes:
-        sym = scheme.symbol(out[:n_s])
-        ax.plot([level - 1, level], [parent, yy], color="0.4", lw=1)
-        ax.plot(level, yy, "o", color=_RGB.get(sym[0], "0.5"), ms=8)
-        ax.annotate(f"{a}, {out[n_s]:.2f}, {sym}", ((level - 0.5), (parent + yy) / 2),
-                    fontsize=7, ha="center", va="bottom")
+    roll = model.start(history, current)
+    progs: list[tuple[int, ...]] = [(first,)]
+    y = roll.step(np.array([first], dtype=np.int64))
+    nodes = [TreeNode((first,), float(y[0, n_s]), scheme.symbol(y[0, :n_s]))]
+    for _ in range(2, depth + 1):
+        n = len(progs)
+        roll = roll.select(np.repeat(np.arange(n), 2))
+        dec = np.tile(np.array([0, 1], dtype=np.int64), n)
+        y = roll.step(dec)
+        progs = [(*progs[i // 2], int(dec[i])) for i in range(2 * n)]
+        nodes += [TreeNode(p, float(row[n_s]), scheme.symbol(row[:n_s]))
+                  for p, row in zip(progs, y, strict=True)]
+    return nodes
+
+
+def draw_tree(model: Forecaster, history: FloatArray, current: FloatArray,
+              scheme: SymbolScheme, path: Path, depth: int = 5, first: int = 1,
+              title: str = "") -> list[TreeNode]:
+    """The chapter's Figure 13: programs of length `depth` beginning with `first`, each arc
+    labelled with the motor command and the predicted distance, each node with the predicted
+    output (Ro, R, Go, G, Bo, B; E = unclear). Returns the tree drawn."""
+    nodes = program_tree(model, history, current, scheme, depth, first)
+    leaves = 2 ** (depth - 1)
+    fig, ax = plt.subplots(figsize=(3 + 2.4 * depth, 1.5 + 0.5 * leaves))
+
+    def row(program: tuple[int, ...]) -> float:
+        """Vertical place: the leaves of a node's subtree centred on it, 1 apart."""
+        rest = depth - len(program)
+        index = int("".join(map(str, program[1:])) or "0", 2) if len(program) > 1 else 0
+        return float((index + 0.5) * 2.0 ** rest - leaves / 2)
+
     ax.plot(0, 0, "ks", ms=8)
+    for node in nodes:
+        level, yy = len(node.program), row(node.program)
+        parent = row(node.program[:-1]) if level > 1 else 0.0
+        ax.plot([level - 1, level], [parent, yy], color="0.4", lw=1)
+        ax.plot(level, yy, "o", color=_RGB.get(node.symbol[0], "0.5"), ms=9)
+        ax.annotate(node.symbol, (level, yy), xytext=(7, -3), textcoords="offset points",
+                    fontsize=8, fontweight="bold" if node.symbol == "E" else "normal")
+        ax.annotate(f"{node.program[-1]}, {node.d:.2f}", (level - 0.5, (parent + yy) / 2),
+                    fontsize=7, ha="center", va="bottom")
+    ax.set_xlim(-0.3, depth + 0.6)
     ax.set_xlabel("branching points ahead")
     ax.set_yticks([])
-    ax.set_title(f"predicted programs beginning with {first} (arc: decision, d, output)")
+    ax.set_title(title or f"predicted programs of length {depth} beginning with {first} "
+                 "(arc: command, distance; E = unclear)")
     _save(fig, path)
+    return nodes
 
 
 def draw_path(arena: Any, poses: Sequence[tuple[float, float, float]], path: Path,

@@ -163,21 +163,24 @@ class Trained:
 def train_run(data: Path, out: Path, iterations: int = 5000, hidden: int = 8,
               kind: str = "elman", seed: int = 0, min_gap: float = 0.1, members: int = 8,
               progress: bool = False,
-              on_preprocessed: Callable[[PreprocessReport], None] | None = None) -> Trained:
-    """Drop re-observations closer than `min_gap`, train a `kind` network, save it to `out`."""
+              on_preprocessed: Callable[[PreprocessReport], None] | None = None,
+              regime: str = "default") -> Trained:
+    """Drop re-observations closer than `min_gap`, train a `kind` network, save it to `out`.
+    `regime` "chapter": `models.train.chapter_config` (members ignored)."""
     check_output_path(out)
     from controller.efsm.data.dataset import load_dataset
     from controller.efsm.data.preprocess import drop_reobservations
     from controller.efsm.models.modelfile import save_model
-    from controller.efsm.models.train import TrainConfig, make_model, train
+    from controller.efsm.models.train import TrainConfig, chapter_config, make_model, train
 
     if not 0.0 <= min_gap <= 1.0:  # also refuses NaN
         raise InputError(f"--min-gap {min_gap}: must be a normalised distance in [0, 1]")
     if kind not in ("elman", "gru"):
         raise InputError(f"--kind {kind!r}: expected elman or gru")
     try:
-        config = TrainConfig(iterations=iterations, seed=seed, members=members,
-                             keep=min(members, TrainConfig.keep))
+        config = chapter_config(seed, iterations) if regime == "chapter" else \
+            TrainConfig(iterations=iterations, seed=seed, members=members,
+                        keep=min(members, TrainConfig.keep))
     except ValueError as exc:
         raise InputError(str(exc)) from None
     dataset = load_dataset(data)
@@ -192,7 +195,8 @@ def train_run(data: Path, out: Path, iterations: int = 5000, hidden: int = 8,
     fit = train(model, clean, config, progress=progress)
     save_model(model, out, clean, {"train_mse": fit.mse, "seconds": fit.seconds,
                                    "iterations": iterations, "members": len(fit.member_seeds),
-                                   "selected": fit.selected})
+                                   "selected": fit.selected,
+                                   "chapter_regime": int(config.regime == "chapter")})
     return Trained(report, fit)
 
 

@@ -1,7 +1,11 @@
 """Planning with the learned EFSM (`khepera plan`): drive to a first branching point (plus
 `warmup` random BPs, to give the network a context), plan the least costly motor program to the
 goal and, if asked, execute it with re-planning. In simulation the optimal distance comes from
-Dijkstra over the arena's true EFSM graph, built from simulator ground truth."""
+Dijkstra over the arena's true EFSM graph, built from simulator ground truth.
+
+`from_start` is the chapter's planning example ("the shortest path from beginning to the green
+object"): the robot stands at the arena's start pose, follows the wall to the first branching
+point and plans from there with the blank context, as the network's training sequence began."""
 
 from __future__ import annotations
 
@@ -59,14 +63,19 @@ async def plan_run(model: Forecaster, scheme: SymbolScheme, agent: BranchingAgen
 async def plan(model_path: Path, goal: str = "green-reached", sim: str | None = None,
                port: str | None = None, camera: str | None = None, speed: float = 1.0,
                run: bool = False, horizon: int = 5, budget: int = 8, warmup: int = 0,
-               seed: int = 0) -> dict[str, Any]:
+               seed: int = 0, from_start: bool = False) -> dict[str, Any]:
     """`plan_run` with the model file's network on the simulated arena `sim`, or on the robot
-    at `port` with its `camera`. Everything is checked before a wheel turns."""
+    at `port` with its `camera`. `from_start`: from the first BP after the arena's start pose,
+    blank context (simulation only, no warm-up). Everything is checked before a wheel turns."""
     from controller.efsm.data.symbols import SymbolScheme, parse_goal
     from controller.efsm.models.modelfile import load_model
 
     if (sim is None) == (port is None) or (port is not None and camera is None):
         raise InputError("give --sim ARENA, or --port URL and --camera URL")
+    if from_start and (sim is None or warmup):
+        raise InputError("--from-start plans from the simulated arena's start pose: it needs "
+                         f"--sim and no --warmup (got --warmup {warmup})" if sim is not None
+                         else "--from-start needs --sim ARENA (a robot starts where it stands)")
     model, data, _ = load_model(model_path)
     scheme = SymbolScheme.from_meta(data.meta)
     try:
@@ -75,6 +84,12 @@ async def plan(model_path: Path, goal: str = "green-reached", sim: str | None = 
         raise InputError(f"--goal: {exc}") from None
     truth = sim_truth(sim, seed) if sim is not None else None
     agent = truth.agent if truth is not None else robot_agent(str(port), str(camera), speed)
+    start_pose = truth.pose() if truth is not None else None
     async with agent:
-        return await plan_run(model, scheme, agent, truth, goal, horizon, budget, warmup, seed,
-                              run)
+        out = await plan_run(model, scheme, agent, truth, goal, horizon, budget, warmup, seed,
+                             run)
+    if from_start and start_pose is not None:
+        out["from_start"] = True
+        out["start_pose"] = [round(start_pose[0], 1), round(start_pose[1], 1),
+                             round(float(np.degrees(start_pose[2])), 1)]
+    return out

@@ -1,10 +1,16 @@
-"""Batch training on the whole sequence: every iteration one gradient step on the full MSE."""
+"""Batch training on the whole sequence: every iteration one gradient step on the full MSE.
+
+Two regimes, one switch (`TrainConfig.regime`): the project's default (windows from a blank
+context, input noise, Adam, an ensemble with closed-loop selection; see `TrainConfig`) and
+the chapter's (`chapter_config`): plain batch gradient descent on the MSE of the whole
+unbroken sequence, read once from the blank context, 5,000 iterations, one network.
+"""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 import torch
@@ -21,6 +27,7 @@ from controller.efsm.models.ensemble import (
     StackTrainer,
     closed_loop_loss,
     init_stack,
+    loss_and_grads,
     member_seed,
     unclear_rate,
 )
@@ -29,6 +36,16 @@ from controller.efsm.models.gru import GruConfig, GruNet
 from controller.progress import Progress
 
 DTYPE = torch.float64
+Regime = Literal["default", "chapter"]
+REGIMES: tuple[Regime, ...] = ("default", "chapter")
+#: the chapter's training: "5000 iterations ... the gradient of the MSE on the whole training
+#: set ("batch" variant)"
+CHAPTER_ITERATIONS = 5000
+#: step of plain gradient descent; the chapter gives none. The MSE is a mean over T·(n_s + 1)
+#: outputs behind sigmoids, so its gradient is small. Chapter arena, 86 BPs of exploration
+#: seed 0, 5,000 iterations, final one-step MSE: 0.5 → 0.020, 2.0 → 0.0068, 8.0 → 0.056 (it
+#: jumped from 0.005 near iteration 3,500), 32 → 0.16 (never learnt).
+CHAPTER_LEARNING_RATE = 2.0
 
 
 class SequenceModel(Protocol):
@@ -79,6 +96,9 @@ class TrainConfig:
     """
 
     iterations: int = 5000
+    #: "chapter": plain gradient descent at `learning_rate` on the whole sequence, every
+    #: other field but `iterations` and `seed` ignored (build it with `chapter_config`)
+    regime: Regime = "default"
     learning_rate: float = 0.01  # Adam; the last fifth of the run decays it tenfold
     weight_decay: float = 0.0
     window: int | None = 8
@@ -93,9 +113,19 @@ class TrainConfig:
         if self.iterations < 1 or self.learning_rate <= 0 or self.weight_decay < 0 or \
                 self.input_noise < 0 or (self.window is not None and self.window < 1):
             raise ValueError(f"bad training configuration: {self}")
+        if self.regime not in REGIMES:
+            raise ValueError(f"regime {self.regime!r}: expected one of {', '.join(REGIMES)}")
         if self.members < 1 or not 1 <= self.keep <= self.members or \
                 not 0.0 <= self.select_at <= 1.0 or self.select_horizon < 1:
             raise ValueError(f"bad member selection: {self}")
+
+
+def chapter_config(seed: int = 0, iterations: int = CHAPTER_ITERATIONS) -> TrainConfig:
+    """The chapter's regime: one network, plain batch gradient descent on the whole sequence
+    from the blank context, no input noise, no weight decay."""
+    return TrainConfig(iterations=iterations, regime="chapter",
+                       learning_rate=CHAPTER_LEARNING_RATE, window=None, input_noise=0.0,
+                       seed=seed, members=1, keep=1)
 
 
 @dataclass
@@ -112,6 +142,7 @@ class TrainResult:
     #: share of unclear closed-loop outputs over all programs, same moments (see `unclear_rate`)
     unclear: list[float | None] = field(default_factory=list)
     survivors: list[int] = field(default_factory=list)  # members trained to the end
+    optimiser: str = "adam"  # "gd": the chapter's plain gradient descent
 
 
 def make_model(kind: str, n_s: int, hidden: int, seed: int) -> ElmanNet | GruNet:
@@ -140,7 +171,13 @@ def _bar(kind: str, progress: bool) -> Progress:
 def train(model: ElmanNet | GruNet, data: EfsmDataset, config: TrainConfig = TrainConfig(),
           progress: bool = False) -> TrainResult:
     """Train `model` in place. An Elman network is member 0 of the ensemble (its own initial
-    weights); the chosen member's weights are written back into it."""
+    weights); the chosen member's weights are written back into it. The chapter regime
+    trains `model` alone by plain gradient descent."""
+    if config.regime == "chapter":
+        if not isinstance(model, ElmanNet):
+            raise ValueError("the chapter regime trains an Elman network (the chapter's RNN "
+                             "with a hidden layer)")
+        return _train_chapter(model, data, config, progress)
     if isinstance(model, ElmanNet):
         return _train_elman(model, data, config, progress)
     return _train_torch(model, data, config, progress)
@@ -201,6 +238,31 @@ def _train_elman(model: ElmanNet, data: EfsmDataset, config: TrainConfig,
                        iterations=config.iterations, losses=losses, selected=alive[chosen],
                        member_seeds=seeds, closed_loop=closed, unclear=unclear,
                        survivors=alive)
+
+
+def _train_chapter(model: ElmanNet, data: EfsmDataset, config: TrainConfig,
+                   progress: bool) -> TrainResult:
+    """w ← w − lr · ∇MSE over the whole sequence, `config.iterations` times (BPTT through all
+    of it; the gradients are `ensemble.loss_and_grads`' with one member and one window)."""
+    x_np, y_np = data.training_pairs()
+    x, y = x_np[None, :, None, :], y_np[:, None, :]  # (K=1, L=T, B=1, n) and (L, B, n)
+    stack = ElmanStack.from_nets([model])
+    losses: list[float] = []
+    t0 = time.perf_counter()
+    with _bar(model.kind, progress) as bar:
+        task = bar.add_task("train", total=config.iterations, mse=float("nan"))
+        for it in range(config.iterations):
+            loss, grads = loss_and_grads(stack, x, y)
+            for p, g in zip(stack.arrays(), grads, strict=True):
+                p -= config.learning_rate * g
+            if it % 100 == 0:
+                losses.append(float(loss[0]))
+                bar.update(task, completed=it, mse=losses[-1])
+        bar.update(task, completed=config.iterations)
+    stack.write_into(model, 0)
+    return TrainResult(mse=one_step_mse(model, data), seconds=time.perf_counter() - t0,
+                       iterations=config.iterations, losses=losses, selected=0,
+                       member_seeds=[config.seed], survivors=[0], optimiser="gd")
 
 
 def _train_torch(model: GruNet, data: EfsmDataset, config: TrainConfig,
