@@ -17,6 +17,7 @@ from controller.cli import (  # noqa: F401
     doctor,
     efsm,
     plan,
+    reproduce,
     rl,
     run,
     sim,

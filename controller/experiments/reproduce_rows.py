@@ -1,0 +1,183 @@
+"""The rows of `khepera reproduce`: each claim of the chapter, our numbers in both modes, and a
+verdict by a stated rule; and the Markdown page that shows them with the figures.
+
+A verdict compares the chapter with our chapter mode where there is one (it is the like-for-
+like run) and with our default otherwise. "better" is only used where one direction is
+plainly better (a lower prediction error, a shorter executed path); the RL rows have no
+chapter mode yet, so they are "not comparable".
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+Row = dict[str, Any]
+
+
+def _row(id_: str, what: str, chapter: Any, ours_chapter: Any, ours_default: Any,
+         verdict: str, rule: str) -> Row:
+    assert verdict in ("match", "better", "worse", "not comparable"), verdict
+    return {"id": id_, "what": what, "chapter": chapter, "ours_chapter_mode": ours_chapter,
+            "ours_default": ours_default, "verdict": verdict, "rule": rule}
+
+
+def _range(values: list[float]) -> list[float]:
+    return [round(min(values), 4), round(max(values), 4)]
+
+
+def range_verdict(chapter: tuple[float, float], ours: list[float]) -> str:
+    """An MSE range over horizons: match when our worst horizon is within 1.25 × the chapter's
+    upper end and not below half its lower end; below that better, above it worse."""
+    lo, hi = chapter
+    if max(ours) > 1.25 * hi:
+        return "worse"
+    return "better" if max(ours) < 0.5 * lo else "match"
+
+
+def _fifth(acc: list[float]) -> str:
+    """'First four very accurate (≥ 0.9 symbol accuracy), the fifth less': match; all five
+    ≥ 0.9 with the fifth no worse than the fourth less 0.02: better; else worse."""
+    if len(acc) < 5 or min(acc[:4]) < 0.9:
+        return "worse"
+    return "better" if acc[4] >= 0.9 and acc[4] >= acc[3] - 0.02 else "match"
+
+
+def _plan_text(mode: dict[str, Any]) -> str:
+    p = mode["plan"]
+    return (f"{p['program']} planned, {p['executed']} executed, green "
+            f"{'reached' if p['goal_reached'] else 'missed'}, distance {p['distance']:.3f} "
+            f"(optimal {p['optimal_program']} {p['optimal_distance']:.3f})")
+
+
+def efsm_rows(chap: dict[str, Any], default: dict[str, Any]) -> list[Row]:
+    rows: list[Row] = []
+    pc, pd = chap["preprocessing"], default["preprocessing"]
+    after = pc["after"]
+    rows.append(_row(
+        "efsm.preprocessing", "branching points before → after preprocessing", "101 → 87",
+        f"{pc['before']} → {after}", f"{pd['before']} → {pd['after']}",
+        "match" if pc["before"] == 101 and abs(after - 87) <= 6 else "worse",
+        "match: 101 recorded and within ±6 of 87 remain (chapter mode); the default's "
+        "refractory suppresses re-observations while exploring, so little is left to drop"))
+    tr_c, tr_d = _range(chap["train"]["mse"]), _range(default["train"]["mse"])
+    rows.append(_row(
+        "efsm.train_mse", "training-set MSE, closed loop along the recorded decisions, "
+        "horizons 1–5", [0.01, 0.02], tr_c, tr_d, range_verdict((0.01, 0.02), tr_c),
+        "the chapter's range over horizons; match: our worst horizon ≤ 1.25 × 0.02"))
+    te_c, te_d = _range(chap["test"]["mse"]), _range(default["test"]["mse"])
+    rows.append(_row(
+        "efsm.test_mse", "testing-set MSE (held-out run), same measure", [0.01, 0.25], te_c,
+        te_d, range_verdict((0.01, 0.25), te_c),
+        "match: our worst horizon ≤ 1.25 × 0.25; better: below 0.005"))
+    acc_c = [round(a, 3) for a in chap["test"]["symbol_accuracy"]]
+    acc_d = [round(a, 3) for a in default["test"]["symbol_accuracy"]]
+    rows.append(_row(
+        "efsm.horizons", "first four predictions very accurate, the fifth less (symbol "
+        "accuracy per horizon on the testing set)", "h1–h4 very accurate, h5 a little less",
+        acc_c, acc_d, _fifth(acc_c), _fifth.__doc__ or ""))
+    prog_c, prog_d = chap["programs"], default["programs"]
+
+    def tree(p: dict[str, Any]) -> str:
+        acc = ", ".join(f"{a:.2f}" for a in p["symbol_accuracy"])
+        return f"symbol accuracy h1–h5 {acc}; {p['unclear']} of {p['outputs']} outputs E"
+    good = min(prog_c["symbol_accuracy"][:4]) >= 0.9
+    rows.append(_row(
+        "efsm.programs32", "all 2^5 = 32 programs predicted 5 BPs ahead from the start, "
+        "against the true graph", "32 programs, first four steps very accurate; unclear "
+        "outputs (E) in Fig. 13", tree(prog_c), tree(prog_d),
+        ("better" if min(prog_c["symbol_accuracy"]) >= 0.9 and prog_c["unclear"] == 0
+         else "match") if good else "worse",
+        "match: ≥ 0.9 at h1–h4; better: ≥ 0.9 at every horizon and no E"))
+    plan = chap["plan"]
+    ok = plan["program"] == [1, 1, 1] and plan["goal_reached"] and \
+        plan["distance"] <= plan["optimal_distance"] + 1e-3
+    rows.append(_row(
+        "efsm.plan111", "least costly program from the start to green reached, executed",
+        "1-1-1: approach red, find another (blue), find another (green)", _plan_text(chap),
+        _plan_text(default), "match" if ok else "worse",
+        "match: [1, 1, 1] planned and, executed, green reached at the optimal distance"))
+    sc, sd = chap["situatedness"], default["situatedness"]
+    rows.append(_row(
+        "efsm.resituation", "BPs after a blank context until one-step predictions are as good "
+        "as with the whole history (held-out run)", "the RNN gets situated again when lost "
+        "(Tani 1996, cited; no number)", sc, sd, "match" if sc is not None else "worse",
+        "match: re-situated within 8 BPs (the chapter gives no number)"))
+    return rows
+
+
+def rl_rows(rl: dict[str, Any]) -> list[Row]:
+    rows: list[Row] = []
+    rule = "no RL chapter mode yet: our default learner's numbers, not the chapter's method"
+    e2 = rl.get("e2")
+    if e2 is not None:
+        q = e2["q"]
+        rows.append(_row(
+            "rl.fig3_turn", "Fig. 3: Q_C of the two turn actions (200 test steps, E2)",
+            "at least 0.1, mostly about 0.1",
+            None, f"min {q['turn_min']:.3f}, median {q['turn_median']:.3f}", "not comparable",
+            rule))
+        rows.append(_row(
+            "rl.fig3_forward", "Fig. 3: Q_C(s, forward) in open space vs near obstacles",
+            "lower in open space, high near obstacles", None,
+            f"open {_num(q['forward_open'])}, near (proximity ≥ 0.5) "
+            f"{_num(q['forward_near'])}", "not comparable", rule))
+        rows.append(_row(
+            "rl.fig4_qa", "Fig. 4: range of Q_A over 200 test steps (E2)",
+            "axis reads −0.5 to −0.7", None,
+            f"{q['qa_min']:.2f} to {q['qa_max']:.2f}", "not comparable", rule))
+    for name in ("e1", "e2"):
+        if name not in rl:
+            continue
+        pol = rl[name]["policies"]
+
+        def fmt(p: dict[str, Any]) -> str:
+            return (f"collisions/1000 {_num(p.get('collisions_per_1000'))}, near red "
+                    f"{_num(p.get('near_red_fraction'))}, objects visited "
+                    f"{_num(p.get('distinct_objects'))}")
+        rows.append(_row(
+            f"rl.{name}", f"{name.upper()}: collisions and visits of the learned policy "
+            "(random and Braitenberg beside it in the notes)",
+            "avoids collisions, approaches red objects and leaves them (Figs. 1–2, no "
+            "numbers)", None, fmt(pol.get("learned", {})), "not comparable", rule))
+        rows[-1]["notes"] = {k: fmt(v) for k, v in pol.items()}
+    return rows
+
+
+def _num(v: Any) -> str:
+    return "n/a" if v is None else f"{float(v):.3g}"
+
+
+def index_markdown(rows: list[Row], efsm: dict[str, Any], rl: dict[str, Any], out: Path,
+                   seconds: float) -> str:
+    """The table and every figure, paths relative to `out`."""
+    def rel(p: str) -> str:
+        return os.path.relpath(p, out)
+
+    lines = ["# The chapter reproduced", "",
+             f"`khepera reproduce`, {seconds:.0f} s. Chapter mode: the chapter's methods "
+             "(random exploration of 101 BPs with the refractory off, plain batch gradient "
+             "descent on the whole sequence, 5,000 iterations); default: the project's. The "
+             "`chapter` arena is a reconstruction after Figs. 10–13 (the figures were lost); "
+             "E1 and E2 are our own layouts.", "",
+             "| id | claim | chapter | ours, chapter mode | ours, default | verdict |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        cells = [r["id"], r["what"], r["chapter"], r["ours_chapter_mode"], r["ours_default"],
+                 f"**{r['verdict']}**"]
+        lines.append("| " + " | ".join("—" if c is None else str(c).replace("|", "/")
+                                        for c in cells) + " |")
+    lines += ["", "Verdict rules:", ""] + [f"- `{r['id']}`: {r['rule']}" for r in rows]
+    worse = [r for r in rows if r["verdict"] == "worse"]
+    if worse:
+        lines += ["", "Where ours is worse: " + "; ".join(
+            f"`{r['id']}` ({r['rule']})" for r in worse) + "."]
+    lines += ["", "## Figures", ""]
+    for regime, mode in efsm.items():
+        for f in mode["figures"]:
+            lines.append(f"![{regime} {Path(f).stem}]({rel(f)})")
+    for name, part in rl.items():
+        for f in part["figures"]:
+            lines.append(f"![{name} {Path(f).stem}]({rel(f)})")
+    return "\n".join(lines) + "\n"
