@@ -67,11 +67,12 @@ def _say(prefix: str) -> Callable[[str], None]:
 async def efsm_mode(regime: str, seed: int, budget: Budget, folder: Path) -> dict[str, Any]:
     """Explore, train, measure, plan and execute in one regime; figures into `folder`."""
     from controller.efsm.chapter_measures import programs_from, recorded_mse
-    from controller.efsm.data.dataset import save_dataset
+    from controller.efsm.data.dataset import load_dataset, save_dataset
     from controller.efsm.data.preprocess import drop_reobservations
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.evaluation.evaluate import situatedness
     from controller.efsm.evaluation.quality import optimal
+    from controller.efsm.explore.agent import BranchingTimeout
     from controller.efsm.explore.run import dataset_meta, explore, random_decider
     from controller.efsm.figures import draw_graph, draw_tree
     from controller.efsm.models.modelfile import save_model
@@ -84,11 +85,17 @@ async def efsm_mode(regime: str, seed: int, budget: Budget, folder: Path) -> dic
     folder.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     say(f"exploring {ARENA}: {budget.bps} branching points")
-    if regime == "chapter":
-        data = await chapter_explore_run(folder / "dataset.json", seed, ARENA,
-                                         branching_points=budget.bps)
-    else:
-        data = await explore_run(folder / "dataset.json", budget.bps, seed, arena=ARENA)
+    explore_stopped = None
+    try:
+        if regime == "chapter":
+            data = await chapter_explore_run(folder / "dataset.json", seed, ARENA,
+                                             branching_points=budget.bps)
+        else:
+            data = await explore_run(folder / "dataset.json", budget.bps, seed, arena=ARENA)
+    except BranchingTimeout as exc:  # train on the BPs recorded before it
+        explore_stopped = str(exc)
+        say(f"exploration stopped: {exc}")
+        data = load_dataset(folder / "dataset.json")
     clean, pre = drop_reobservations(data)
     save_dataset(clean, folder / "dataset_clean.json")
     say(f"preprocessing {pre.before} → {pre.after}; training ({budget.iterations} iterations)")
@@ -100,12 +107,11 @@ async def efsm_mode(regime: str, seed: int, budget: Budget, folder: Path) -> dic
                                                    "iterations": budget.iterations})
     scheme = SymbolScheme.from_meta(clean.meta)
     goal = scheme.goal(GOAL)
-    say("true EFSM graph, 32 programs, plan from the start, held-out run")
+    say("true EFSM graph, 32 programs, plan from the start")
+    # The arena's true graph as `khepera plan` builds it (the agent's default refractory): with
+    # the refractory off its re-observation states multiply, and the graph is the same map.
     truth = sim_truth(ARENA, seed + 100)
-    if regime == "chapter":
-        chapter_agent(truth.agent)
     async with truth.agent:
-        initial = truth.save()
         first = await truth.agent.next_bp(None)
         at_first = truth.save()
         start = truth.label(first)[0]
@@ -121,11 +127,21 @@ async def efsm_mode(regime: str, seed: int, budget: Budget, folder: Path) -> dic
         plan = plan_pruned(model, blank, current, goal, budget.horizon)
         truth.load(at_first)
         run = await execute(truth.agent, model, blank, first, goal, budget.horizon)
-        truth.load(initial)
-        test = await explore(truth.agent, budget.test_bps,
-                             random_decider(np.random.default_rng(seed + 100)),
-                             dataset_meta(truth.agent, f"sim:{ARENA}", seed + 100),
-                             labeller=truth.label)
+    say(f"held-out run: {budget.test_bps} branching points")
+    held = sim_truth(ARENA, seed + 100)
+    if regime == "chapter":
+        chapter_agent(held.agent)
+    stopped = None
+    try:
+        async with held.agent:
+            test = await explore(held.agent, budget.test_bps,
+                                 random_decider(np.random.default_rng(seed + 100)),
+                                 dataset_meta(held.agent, f"sim:{ARENA}", seed + 100),
+                                 out=folder / "test.json", labeller=held.label)
+    except BranchingTimeout as exc:  # keep the BPs recorded before it
+        stopped = str(exc)
+        say(f"held-out run stopped: {exc}")
+        test = load_dataset(folder / "test.json")
     test_clean, test_pre = drop_reobservations(test)
     horizon = min(budget.horizon, len(test_clean) - 2)
     situated = situatedness(model, test_clean, max_window=min(8, len(test_clean) - 2))
@@ -134,6 +150,7 @@ async def efsm_mode(regime: str, seed: int, budget: Budget, folder: Path) -> dic
         "regime": regime, "seed": seed, "seconds": round(time.perf_counter() - t0, 1),
         "preprocessing": {"before": pre.before, "after": pre.after},
         "test_preprocessing": {"before": test_pre.before, "after": test_pre.after},
+        "test_stopped": stopped, "explore_stopped": explore_stopped,
         "train_one_step_mse": fit.mse, "optimiser": fit.optimiser,
         "train": asdict(recorded_mse(model, clean, horizon)),
         "test": asdict(recorded_mse(model, test_clean, horizon)),

@@ -47,8 +47,8 @@ def _fifth(acc: list[float]) -> str:
 def _plan_text(mode: dict[str, Any]) -> str:
     p = mode["plan"]
     return (f"{p['program']} planned, {p['executed']} executed, green "
-            f"{'reached' if p['goal_reached'] else 'missed'}, distance {p['distance']:.3f} "
-            f"(optimal {p['optimal_program']} {p['optimal_distance']:.3f})")
+            f"{'reached' if p['goal_reached'] else 'missed'}, distance {_num(p['distance'])} "
+            f"(optimal {p['optimal_program']} {_num(p['optimal_distance'])})")
 
 
 def efsm_rows(chap: dict[str, Any], default: dict[str, Any]) -> list[Row]:
@@ -92,6 +92,7 @@ def efsm_rows(chap: dict[str, Any], default: dict[str, Any]) -> list[Row]:
         "match: ≥ 0.9 at h1–h4; better: ≥ 0.9 at every horizon and no E"))
     plan = chap["plan"]
     ok = plan["program"] == [1, 1, 1] and plan["goal_reached"] and \
+        plan["optimal_distance"] is not None and \
         plan["distance"] <= plan["optimal_distance"] + 1e-3
     rows.append(_row(
         "efsm.plan111", "least costly program from the start to green reached, executed",

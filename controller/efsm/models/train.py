@@ -42,10 +42,12 @@ REGIMES: tuple[Regime, ...] = ("default", "chapter")
 #: set ("batch" variant)"
 CHAPTER_ITERATIONS = 5000
 #: step of plain gradient descent; the chapter gives none. The MSE is a mean over T·(n_s + 1)
-#: outputs behind sigmoids, so its gradient is small. Chapter arena, 86 BPs of exploration
-#: seed 0, 5,000 iterations, final one-step MSE: 0.5 → 0.020, 2.0 → 0.0068, 8.0 → 0.056 (it
-#: jumped from 0.005 near iteration 3,500), 32 → 0.16 (never learnt).
-CHAPTER_LEARNING_RATE = 2.0
+#: outputs behind sigmoids, so its gradient is small. Chapter arena, 101 → 86 and 101 → 80 BPs
+#: of exploration seeds 0 and 1, 5,000 iterations, final one-step MSE: 0.5 → 0.020 (seed 0),
+#: 1.0 → 0.0052 / 0.0080, 2.0 → 0.0068 / 0.11 (seed 1 jumped out of its minimum and stayed
+#: there), 8.0 → 0.056, 32 → 0.16 (seed 0; never learnt). Plain descent at these steps has
+#: jumps (the loss rises tenfold for a few hundred iterations): 1.0 recovered on both seeds.
+CHAPTER_LEARNING_RATE = 1.0
 
 
 class SequenceModel(Protocol):
