@@ -2,6 +2,7 @@
 to "green reached" and execute, for several exploration seeds (issue 14).
 
 Run: .venv/bin/python bench/chapter.py [--regime chapter|default] [--seeds 0 1 2]
+     [--keep DIR [--reuse]]
 Prints per seed: N → M branching points after preprocessing, the training MSE, the planned
 program, and the executed distance against the optimum of the arena's true EFSM graph.
 """
@@ -22,10 +23,12 @@ from controller.experiments.efsm import explore_run, train_run
 from controller.experiments.plan import plan
 
 
-async def one(seed: int, regime: str, folder: Path) -> dict[str, object]:
+async def one(seed: int, regime: str, folder: Path, reuse: bool = False) -> dict[str, object]:
     t0 = time.perf_counter()
     data, model = folder / f"data_{regime}_{seed}.json", folder / f"model_{regime}_{seed}.pt"
-    if regime == "chapter":
+    if reuse and data.exists():
+        pass  # the exploration of an earlier run with the same --keep folder
+    elif regime == "chapter":
         await chapter_explore_run(data, seed, "chapter")
     else:
         await explore_run(data, 101, seed, arena="chapter")
@@ -45,13 +48,15 @@ def main() -> None:
     ap.add_argument("--regime", choices=("chapter", "default"), default="chapter")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--keep", type=Path, help="keep datasets and models in this folder")
+    ap.add_argument("--reuse", action="store_true",
+                    help="train on the datasets already in --keep (skip exploring)")
     args = ap.parse_args()
     print(f"machine: {_bench.machine()}")
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
         for seed in args.seeds:
-            row = asyncio.run(one(seed, args.regime, folder))
+            row = asyncio.run(one(seed, args.regime, folder, bool(args.reuse and args.keep)))
             print(json.dumps(row), flush=True)
 
 

@@ -36,9 +36,12 @@ def range_verdict(chapter: tuple[float, float], ours: list[float]) -> str:
     return "better" if max(ours) < 0.5 * lo else "match"
 
 
+FIFTH_RULE = ("match: h1–h4 symbol accuracy ≥ 0.9 and h5 below them; better: h5 ≥ 0.9 too, "
+              "no worse than h4 − 0.02; else worse")
+
+
 def _fifth(acc: list[float]) -> str:
-    """'First four very accurate (≥ 0.9 symbol accuracy), the fifth less': match; all five
-    ≥ 0.9 with the fifth no worse than the fourth less 0.02: better; else worse."""
+    """The verdict of `FIFTH_RULE`."""
     if len(acc) < 5 or min(acc[:4]) < 0.9:
         return "worse"
     return "better" if acc[4] >= 0.9 and acc[4] >= acc[3] - 0.02 else "match"
@@ -76,7 +79,7 @@ def efsm_rows(chap: dict[str, Any], default: dict[str, Any]) -> list[Row]:
     rows.append(_row(
         "efsm.horizons", "first four predictions very accurate, the fifth less (symbol "
         "accuracy per horizon on the testing set)", "h1–h4 very accurate, h5 a little less",
-        acc_c, acc_d, _fifth(acc_c), _fifth.__doc__ or ""))
+        acc_c, acc_d, _fifth(acc_c), FIFTH_RULE))
     prog_c, prog_d = chap["programs"], default["programs"]
 
     def tree(p: dict[str, Any]) -> str:
@@ -172,8 +175,14 @@ def index_markdown(rows: list[Row], efsm: dict[str, Any], rl: dict[str, Any], ou
     lines += ["", "Verdict rules:", ""] + [f"- `{r['id']}`: {r['rule']}" for r in rows]
     worse = [r for r in rows if r["verdict"] == "worse"]
     if worse:
-        lines += ["", "Where ours is worse: " + "; ".join(
-            f"`{r['id']}` ({r['rule']})" for r in worse) + "."]
+        chap = efsm.get("chapter", {})
+        lines += ["", "Where ours is worse: " + ", ".join(f"`{r['id']}`" for r in worse) +
+                  ". In chapter mode the network is one initialisation trained by plain "
+                  "gradient descent on one unbroken run (one-step training MSE "
+                  f"{_num(chap.get('train_one_step_mse'))}): nothing selects a good "
+                  "initialisation or guards against the jumps of plain descent, and the long "
+                  "context it learns on one run generalises badly (the chapter's 'dynamic "
+                  "overfitting'); bench/RESULTS.md (issue 14) has the runs per seed."]
     lines += ["", "## Figures", ""]
     for regime, mode in efsm.items():
         for f in mode["figures"]:

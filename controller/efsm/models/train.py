@@ -43,11 +43,12 @@ REGIMES: tuple[Regime, ...] = ("default", "chapter")
 CHAPTER_ITERATIONS = 5000
 #: step of plain gradient descent; the chapter gives none. The MSE is a mean over T·(n_s + 1)
 #: outputs behind sigmoids, so its gradient is small. Chapter arena, 101 → 86 and 101 → 80 BPs
-#: of exploration seeds 0 and 1, 5,000 iterations, final one-step MSE: 0.5 → 0.020 (seed 0),
-#: 1.0 → 0.0052 / 0.0080, 2.0 → 0.0068 / 0.11 (seed 1 jumped out of its minimum and stayed
-#: there), 8.0 → 0.056, 32 → 0.16 (seed 0; never learnt). Plain descent at these steps has
-#: jumps (the loss rises tenfold for a few hundred iterations): 1.0 recovered on both seeds.
-CHAPTER_LEARNING_RATE = 1.0
+#: of exploration seeds 0 and 1, 5,000 iterations, final one-step MSE (initialisation seed 0;
+#: for seed 1's data also initialisation 1): 0.25 → – / 0.025, 0.5 → 0.020 / 0.014,
+#: 1.0 → 0.0052 / 0.0080 and 0.095, 2.0 → 0.0068 / 0.11, 8.0 → 0.056, 32 → 0.16 (seed 0).
+#: From 1.0 up the loss jumps tenfold now and then and may not come back (initialisation 1);
+#: 0.5 descends smoothly and ends where the chapter's training error was (0.01–0.02).
+CHAPTER_LEARNING_RATE = 0.5
 
 
 class SequenceModel(Protocol):
