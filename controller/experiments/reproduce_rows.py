@@ -182,7 +182,10 @@ def index_markdown(rows: list[Row], efsm: dict[str, Any], rl: dict[str, Any], ou
                   f"{_num(chap.get('train_one_step_mse'))}): nothing selects a good "
                   "initialisation or guards against the jumps of plain descent, and the long "
                   "context it learns on one run generalises badly (the chapter's 'dynamic "
-                  "overfitting'); bench/RESULTS.md (issue 14) has the runs per seed."]
+                  "overfitting'). In both modes the held-out world's true EFSM graph has "
+                  f"{chap.get('graph_states', '?')} states, more than "
+                  f"{chap.get('preprocessing', {}).get('before', '?')} branching points of "
+                  "exploration cover; bench/RESULTS.md (issue 14) has the runs per seed."]
     lines += ["", "## Figures", ""]
     for regime, mode in efsm.items():
         for f in mode["figures"]:
