@@ -72,10 +72,10 @@ async def plan(model_path: Path, goal: str = "green-reached", sim: str | None = 
 
     if (sim is None) == (port is None) or (port is not None and camera is None):
         raise InputError("give --sim ARENA, or --port URL and --camera URL")
-    if from_start and (sim is None or warmup):
-        raise InputError("--from-start plans from the simulated arena's start pose: it needs "
-                         f"--sim and no --warmup (got --warmup {warmup})" if sim is not None
-                         else "--from-start needs --sim ARENA (a robot starts where it stands)")
+    if from_start and sim is None:
+        raise InputError("--from-start needs --sim ARENA (a robot starts where it stands)")
+    if from_start and warmup:
+        raise InputError(f"--from-start plans with the blank context: drop --warmup {warmup}")
     model, data, _ = load_model(model_path)
     scheme = SymbolScheme.from_meta(data.meta)
     try:
