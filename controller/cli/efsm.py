@@ -41,7 +41,7 @@ def explore_cmd(
         "says stop")] = None,
     max_branching_points: Annotated[int, typer.Option(
         min=1, help="ceiling on BPs for the stopping rule")] = 600,
-    policy: Annotated[str, typer.Option(help="decisions: random | balanced | uncertain")
+    policy: Annotated[str, typer.Option(help="decisions: random | balanced | directed | uncertain")
                       ] = "balanced",
     seed: Annotated[int, typer.Option()] = 0,
 ) -> None:
