@@ -114,6 +114,10 @@ def main() -> None:
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
     ap.add_argument("--max-bps", type=int, default=StoppingRule().max_bps)
     ap.add_argument("--window", type=int, default=StoppingRule().window)
+    ap.add_argument("--cover-tries", type=int, default=StoppingRule().cover_tries,
+                    help="coverage condition: tries of each decision in every situation seen "
+                    "--cover-seen times")
+    ap.add_argument("--cover-seen", type=int, default=StoppingRule().cover_seen)
     ap.add_argument("--no-stop", action="store_true", help="explore to --max-bps (tuning)")
     ap.add_argument("--checkpoints", type=int, default=0, help="score the model every N BPs")
     ap.add_argument("--figure", type=Path, default=None)
@@ -123,7 +127,8 @@ def main() -> None:
     torch.set_num_threads(1)
     print(f"# machine: {_bench.machine()} (shared: other jobs were running)")
     rule = StoppingRule(window=args.max_bps + 1 if args.no_stop else args.window,
-                        max_bps=args.max_bps)
+                        max_bps=args.max_bps, cover_seen=args.cover_seen,
+                        cover_tries=0 if args.no_stop else args.cover_tries)
     print(f"# rule: {json.dumps(rule.as_dict())}, training: {OnlineConfig()}")
     held = HeldOutSet()
     runs = []

@@ -112,7 +112,8 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
     `arena` or on the robot at `port` with its `camera` (training then runs in a worker
     process); the dataset is rewritten to `out` after every BP. `branching_points` None: until
     the stopping rule says stop, at most `max_branching_points`; a number: the chapter's
-    fixed budget. Decisions by `policy` (random | balanced | directed | uncertain), seeded by `seed`."""
+    fixed budget. Decisions by `policy` (random | balanced | directed | uncertain), seeded by
+    `seed`."""
     check_output_path(out)
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.explore.online import Learner, OnlineConfig, explore_online, rule_for

@@ -223,3 +223,23 @@ async def test_a_background_round_does_not_block_the_event_loop() -> None:
     lock = Learner(config)
     await lock.at_bp(data)
     assert lock.ensemble is not None
+
+
+def test_coverage_condition_holds_the_rule_until_met_situations_are_covered() -> None:
+    rule = StoppingRule(window=10, max_bps=500, cover_seen=2, cover_tries=2)
+    curve = curve_of(resolved(60))
+    assert rule.check(curve, {("a",): [2, 3], ("b",): [1, 0]}) == "rule"  # b seen once
+    assert rule.check(curve, {("a",): [2, 3], ("b",): [1, 1]}) is None  # b: 1 < 2 tries
+    assert rule.check(curve, {("a",): [2, 3], ("b",): [2, 2]}) == "rule"
+    with pytest.raises(ValueError, match="tries"):
+        rule.check(curve)
+    assert StoppingRule(window=10).check(curve) == "rule"  # off by default: no tries needed
+
+
+def test_situation_tries_counts_every_recorded_decision() -> None:
+    from controller.efsm.explore.policies import situation_tries
+
+    rows = _rows([(RED_O, 1), (GREEN_R, 0), (RED_O, 1), (GREEN_R, 1)])
+    assert situation_tries(SCHEME, rows, 1) == {("Ro",): [0, 2], ("G",): [1, 1]}
+    assert situation_tries(SCHEME, rows, 2) == {("Ro",): [0, 1], ("Ro", 1, "G"): [1, 1],
+                                                ("G", 0, "Ro"): [0, 1]}

@@ -31,7 +31,7 @@ import numpy as np
 from controller.efsm.data.dataset import BranchingPoint, DatasetMeta, EfsmDataset, save_dataset
 from controller.efsm.data.symbols import SymbolScheme
 from controller.efsm.explore.agent import BPEvent
-from controller.efsm.explore.policies import Policy, Situation
+from controller.efsm.explore.policies import Policy, Situation, situation_tries
 from controller.efsm.explore.prequential import Prequential, StoppingRule, StopReason
 from controller.efsm.explore.run import Labeller
 from controller.efsm.models.elman import ElmanNet
@@ -214,7 +214,9 @@ async def explore_online(agent: Explorer, policy: Policy, meta: DatasetMeta,
                 save_dataset(data, out)
             if on_bp is not None:
                 on_bp(len(points), learner)
-            stop = rule.check(curve)
+            tried = situation_tries(scheme, data.inputs(), COVER_MEMORY) \
+                if rule.cover_tries else None
+            stop = rule.check(curve, tried)
         ensemble = await learner.finish(data)
     finally:
         learner.close()
@@ -240,6 +242,9 @@ def _summary(policy: Policy, rule: StoppingRule, learner: Learner, curve: Preque
                                     for r in learner.rounds]},
             "prequential": curve.as_dict()}
 
+
+#: symbols of memory of the situations the coverage condition counts (as the policies')
+COVER_MEMORY = 2
 
 #: The policy `khepera efsm explore` and the demo use unless told otherwise (bench/RESULTS.md).
 DEFAULT_POLICY = "balanced"

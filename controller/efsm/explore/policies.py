@@ -159,6 +159,16 @@ def situation_graph(scheme: SymbolScheme, situation: Situation, memory: int
     return SituationGraph(tried, succ, keys[t])
 
 
+def situation_tries(scheme: SymbolScheme, rows: FloatArray, memory: int
+                    ) -> dict[Key, list[int]]:
+    """Every decision recorded in `rows` (s, d, a), counted in its situation."""
+    if len(rows) == 0:
+        return {}
+    g = situation_graph(scheme, Situation(rows[:-1], rows[-1, :-1]), memory)
+    g.tried[g.here][int(rows[-1, -1])] += 1
+    return g.tried
+
+
 class DirectedPolicy:
     """See the module docstring. Situations met only in the first `memory` − 1 BPs (shorter
     keys) are not targets; a target not reached within `patience` directed decisions is given

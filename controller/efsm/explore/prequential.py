@@ -25,6 +25,7 @@ explore_online.py): too early, hence 100.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -95,7 +96,12 @@ class Prequential:
 class StoppingRule:
     """Stop when, at every horizon 1..`horizon`, the last `window` k-step predictions all
     named the right symbol (at most `max_errors` wrong) with a mean squared error of at most
-    `max_mse`; never before `min_bps` BPs, always at `max_bps` (the ceiling)."""
+    `max_mse`; never before `min_bps` BPs, always at `max_bps` (the ceiling).
+
+    With `cover_tries` n > 0 the robot must also have covered what it has met: every situation
+    (`policies.situation_key`) seen at least `cover_seen` times has had each decision tried
+    at least n times — a condition on the data, not on the model's luck with the programs
+    the policy happened to test."""
 
     window: int = 100
     horizon: int = 5
@@ -103,11 +109,23 @@ class StoppingRule:
     max_mse: float = 0.01
     min_bps: int = 0
     max_bps: int = 600
+    cover_seen: int = 2
+    cover_tries: int = 0
 
     def __post_init__(self) -> None:
         if self.window < 1 or self.horizon < 1 or self.max_errors < 0 or self.max_mse <= 0 \
-                or self.min_bps < 0 or self.max_bps < 1:
+                or self.min_bps < 0 or self.max_bps < 1 or self.cover_seen < 1 \
+                or self.cover_tries < 0:
             raise ValueError(f"bad stopping rule: {self}")
+
+    def covered(self, tried: Mapping[Any, Sequence[int]] | None) -> bool:
+        """The coverage condition on `tried` (situation → tries of decision 0 and 1)."""
+        if self.cover_tries == 0:
+            return True
+        if tried is None:
+            raise ValueError("a rule with cover_tries needs the situations' tries")
+        return all(min(c) >= self.cover_tries for c in tried.values()
+                   if sum(c) >= self.cover_seen)
 
     def holds(self, curve: Prequential) -> bool:
         """The rule's condition on the curve so far (ceiling and minimum aside)."""
@@ -125,10 +143,12 @@ class StoppingRule:
                 return False
         return True
 
-    def check(self, curve: Prequential) -> StopReason | None:
-        """After the BP just observed: why to stop now, or None to go on."""
+    def check(self, curve: Prequential, tried: Mapping[Any, Sequence[int]] | None = None
+              ) -> StopReason | None:
+        """After the BP just observed: why to stop now, or None to go on. `tried`: the
+        situations' tries, for the coverage condition."""
         n = len(curve.errors)
-        if n >= self.min_bps and self.holds(curve):
+        if n >= self.min_bps and self.covered(tried) and self.holds(curve):
             return "rule"
         if n >= self.max_bps:
             return "budget"
@@ -136,4 +156,5 @@ class StoppingRule:
 
     def as_dict(self) -> dict[str, Any]:
         return {"window": self.window, "horizon": self.horizon, "max_errors": self.max_errors,
-                "max_mse": self.max_mse, "min_bps": self.min_bps, "max_bps": self.max_bps}
+                "max_mse": self.max_mse, "min_bps": self.min_bps, "max_bps": self.max_bps,
+                "cover_seen": self.cover_seen, "cover_tries": self.cover_tries}
