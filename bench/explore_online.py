@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import pickle
 import statistics
 import time
@@ -84,6 +85,7 @@ async def one_run(seed: int, policy: str, held: HeldOutSet, rule: StoppingRule,
             rounds.setdefault(learner.ensemble.rounds, (n, learner.ensemble))
 
     scheme = SymbolScheme()
+    load = os.getloadavg()[0]
     t0 = time.perf_counter()
     async with truth.agent:
         meta = dataset_meta(truth.agent, f"sim:{ARENA}", seed)
@@ -99,11 +101,15 @@ async def one_run(seed: int, policy: str, held: HeldOutSet, rule: StoppingRule,
     out: dict[str, Any] = {
         "seed": seed, "heldout_seed": seed + 1, "policy": policy, "bps": len(res.data),
         "seconds": round(seconds, 1),
+        "load": [round(load, 1), round(os.getloadavg()[0], 1)],  # at the start and the end
         "train_seconds": round(sum(r.seconds for r in res.rounds), 1),
         "stopped_by": res.stopped_by, "pairs_visited": len(pairs),
         "min_accuracy": min(v["symbol_accuracy"] for v in horizons.values()),
         "max_mse": max(v["mse"] for v in horizons.values()), "horizons": horizons,
         "prequential": res.curve.as_dict()["symbol_error"],
+        # what the robot saw and the true states, to replay other rules afterwards
+        "inputs": [[round(v, 4) for v in row] for row in res.data.inputs().tolist()],
+        "states": [p.state for p in res.data.points],
         "checkpoints": {str(n): await held.score(m, seed + 1) for n, m in sorted(kept.items())}}
     return out
 
@@ -136,7 +142,8 @@ def main() -> None:
         for seed in args.seeds:
             run = asyncio.run(one_run(seed, policy, held, rule, args.checkpoints, args.save))
             runs.append(run)
-            line = json.dumps({k: v for k, v in run.items() if k != "prequential"})
+            line = json.dumps({k: v for k, v in run.items()
+                               if k not in ("prequential", "inputs", "states")})
             print(line, flush=True)
             if args.jsonl is not None:
                 with args.jsonl.open("a") as f:
