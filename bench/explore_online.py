@@ -1,7 +1,9 @@
 """On-line exploration benchmark: BPs and seconds to the stopping rule, and the map's quality.
 
 Run: .venv/bin/python bench/explore_online.py [--seeds 1001 1003 ...] [--policies random
-balanced uncertain] [--checkpoints 50] [--figure bench/figures/efsm_online.png]
+balanced directed uncertain] [--checkpoints 50] [--figure bench/figures/efsm_online.png]
+[--cover-tries 2 --cover-seen 2]; or `--cover-synthetic 20`: only the BPs each policy takes to
+try every (state, decision) pair of the chapter-like machine (20 seeds, seconds).
 
 Each run explores the efsm arena in process (lock-step, so the same seed gives the same run)
 with on-line training and the default stopping rule (`StoppingRule()`, ceiling
@@ -26,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import _bench
+import numpy as np
 import torch
 
 from controller.efsm.data.symbols import SymbolScheme
@@ -37,12 +40,13 @@ from controller.efsm.evaluation.heldout import (
     known_starts,
 )
 from controller.efsm.explore.online import Learner, OnlineConfig, explore_online
-from controller.efsm.explore.policies import POLICIES, make_policy
+from controller.efsm.explore.policies import POLICIES, Situation, make_policy
 from controller.efsm.explore.prequential import StoppingRule
 from controller.efsm.explore.run import dataset_meta
+from controller.efsm.explore.synthetic import GraphAgent
 from controller.efsm.figures import draw_online
 from controller.efsm.models.elman import ElmanNet
-from controller.efsm.truth.graph import EfsmGraph
+from controller.efsm.truth.graph import EfsmGraph, chapter_graph
 from controller.efsm.truth.sim import SimGroundTruth
 from controller.experiments.efsm import sim_truth
 
@@ -114,6 +118,34 @@ async def one_run(seed: int, policy: str, held: HeldOutSet, rule: StoppingRule,
     return out
 
 
+async def bps_to_cover(policy: str, seed: int, cap: int = 600) -> int:
+    """BPs `policy` takes to try every (state, decision) pair of the chapter-like machine
+    (`explore.synthetic`, no simulator, no training: the policies that need no model)."""
+    g = chapter_graph()
+    agent = GraphAgent(g, np.random.default_rng(seed), noise_s=0.03, noise_d=0.02)
+    decide = make_policy(policy, seed, g.scheme)
+    rows: list[list[float]] = []
+    seen: set[tuple[str, int]] = set()
+    decision: int | None = None
+    for t in range(cap):
+        event = await agent.next_bp(decision)
+        x = np.array(rows) if rows else np.zeros((0, len(event.s) + 2))
+        decision = decide.decide(Situation(x, np.array([*event.s, event.d])))
+        seen.add((agent.state or "", decision))
+        rows.append([*event.s, event.d, decision])
+        if seen >= set(g.transitions):
+            return t + 1
+    return cap
+
+
+def cover_synthetic(seeds: int) -> None:
+    for policy in ("random", "balanced", "directed"):
+        bps = [asyncio.run(bps_to_cover(policy, s)) for s in range(seeds)]
+        print(json.dumps({"synthetic": "chapter", "policy": policy, "seeds": seeds,
+                          "median_bps_to_cover": statistics.median(bps),
+                          "max_bps_to_cover": max(bps), "bps": bps}))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[1001, 1003, 1005, 1007, 1009])
@@ -129,7 +161,12 @@ def main() -> None:
     ap.add_argument("--figure", type=Path, default=None)
     ap.add_argument("--save", type=Path, default=None, help="folder: pickle data and rounds")
     ap.add_argument("--jsonl", type=Path, default=None, help="also append the runs here")
+    ap.add_argument("--cover-synthetic", type=int, default=0, metavar="N",
+                    help="only: BPs to cover the chapter-like machine, N seeds per policy")
     args = ap.parse_args()
+    if args.cover_synthetic:
+        cover_synthetic(args.cover_synthetic)
+        return
     torch.set_num_threads(1)
     print(f"# machine: {_bench.machine()} (shared: other jobs were running)")
     rule = StoppingRule(window=args.max_bps + 1 if args.no_stop else args.window,
