@@ -1,6 +1,8 @@
 """The directed policy: it heads for the least tried situations through the empirical graph,
 gives up targets it cannot reach, and covers a known machine faster than `balanced`."""
 
+import asyncio
+
 import numpy as np
 import pytest
 
@@ -72,10 +74,9 @@ def test_directed_gives_up_a_target_it_cannot_reach() -> None:
     assert ("T",) in policy.targets(g) and policy.abandoned == set()
 
 
-def _bps_to_cover(name: str, seed: int, cap: int = 400) -> int:
-    """BPs a policy takes to try every (state, decision) pair of the chapter machine."""
-    import asyncio
-
+def _walk(name: str, seed: int, cap: int = 400) -> tuple[int, list[int]]:
+    """BPs a policy takes to try every (state, decision) pair of the chapter machine, and
+    its decisions."""
     g = chapter_graph()
     agent = GraphAgent(g, np.random.default_rng(seed), noise_s=0.03, noise_d=0.02)
     policy = make_policy(name, seed, g.scheme)
@@ -83,14 +84,23 @@ def _bps_to_cover(name: str, seed: int, cap: int = 400) -> int:
     seen: set[tuple[str, int]] = set()
     decision: int | None = None
     for t in range(cap):
-        event = asyncio.run(agent.next_bp(decision))
+        event = asyncio.run(agent.next_bp(decision))  # the graph agent never awaits
         x = np.array(rows) if rows else np.zeros((0, len(event.s) + 2))
         decision = policy.decide(Situation(x, np.array([*event.s, event.d])))
         seen.add((agent.state or "", decision))
         rows.append([*event.s, event.d, decision])
         if seen >= set(g.transitions):
-            return t + 1
-    return cap
+            return t + 1, [int(r[-1]) for r in rows]
+    return cap, [int(r[-1]) for r in rows]
+
+
+def _bps_to_cover(name: str, seed: int) -> int:
+    return _walk(name, seed)[0]
+
+
+def test_directed_same_seed_same_decisions() -> None:
+    assert _walk("directed", 5) == _walk("directed", 5)
+    assert _walk("directed", 5)[1] != _walk("directed", 6)[1]
 
 
 @pytest.mark.parametrize("rival", ["balanced", "random"])
