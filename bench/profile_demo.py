@@ -17,6 +17,7 @@ import os
 import pstats
 import time
 from pathlib import Path
+from typing import Any
 
 import _bench
 
@@ -39,18 +40,27 @@ def main() -> None:
 
     prof = cProfile.Profile()
     prof.enable()
-    numbers = asyncio.run(run_demo(args.out, args.seed, on_stage=on_stage, size=FULL))
-    prof.disable()
-    total = time.perf_counter() - t0
+    numbers: dict[str, Any] | None = None
+    try:
+        numbers = asyncio.run(run_demo(args.out, args.seed, on_stage=on_stage, size=FULL))
+    finally:  # Ctrl-C: still say where the time went so far
+        prof.disable()
+        report(stages, time.perf_counter() - t0, numbers, prof, args.top, args.stats)
+
+
+def report(stages: list[tuple[float, str]], total: float, numbers: dict[str, Any] | None,
+           prof: cProfile.Profile, top: int, stats: Path | None) -> None:
     ends = [t for t, _ in stages[1:]] + [total]
     for (start, text), end in zip(stages, ends, strict=True):
         print(f"{end - start:8.1f} s  {text}")
-    print(f"{total:8.1f} s  total (profiled; {numbers['exploration']['branching_points']} BPs, "
-          f"h1-h5 {[round(m['symbol_accuracy'], 3) for m in numbers['horizons'].values()]})")
-    if args.stats is not None:
-        prof.dump_stats(str(args.stats))
+    done = "interrupted" if numbers is None else \
+        f"{numbers['exploration']['branching_points']} BPs, h1-h5 " \
+        f"{[round(m['symbol_accuracy'], 3) for m in numbers['horizons'].values()]}"
+    print(f"{total:8.1f} s  total (profiled; {done})")
+    if stats is not None:
+        prof.dump_stats(str(stats))
     for key in ("cumulative", "tottime"):
-        pstats.Stats(prof).sort_stats(key).print_stats(args.top)
+        pstats.Stats(prof).sort_stats(key).print_stats(top)
     print(f"# load average at the end {os.getloadavg()}")
 
 
