@@ -1,7 +1,9 @@
 """On-line exploration benchmark: BPs and seconds to the stopping rule, and the map's quality.
 
 Run: .venv/bin/python bench/explore_online.py [--seeds 1001 1003 ...] [--policies random
-balanced uncertain] [--checkpoints 50] [--figure bench/figures/efsm_online.png]
+balanced directed uncertain] [--checkpoints 50] [--figure bench/figures/efsm_online.png]
+[--cover-tries 2 --cover-seen 2]; or `--cover-synthetic 20`: only the BPs each policy takes to
+try every (state, decision) pair of the chapter-like machine (20 seeds, seconds).
 
 Each run explores the efsm arena in process (lock-step, so the same seed gives the same run)
 with on-line training and the default stopping rule (`StoppingRule()`, ceiling
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import pickle
 import statistics
 import time
@@ -25,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import _bench
+import numpy as np
 import torch
 
 from controller.efsm.data.symbols import SymbolScheme
@@ -36,12 +40,13 @@ from controller.efsm.evaluation.heldout import (
     known_starts,
 )
 from controller.efsm.explore.online import Learner, OnlineConfig, explore_online
-from controller.efsm.explore.policies import POLICIES, make_policy
+from controller.efsm.explore.policies import POLICIES, Situation, make_policy
 from controller.efsm.explore.prequential import StoppingRule
 from controller.efsm.explore.run import dataset_meta
+from controller.efsm.explore.synthetic import GraphAgent
 from controller.efsm.figures import draw_online
 from controller.efsm.models.elman import ElmanNet
-from controller.efsm.truth.graph import EfsmGraph
+from controller.efsm.truth.graph import EfsmGraph, chapter_graph
 from controller.efsm.truth.sim import SimGroundTruth
 from controller.experiments.efsm import sim_truth
 
@@ -84,6 +89,7 @@ async def one_run(seed: int, policy: str, held: HeldOutSet, rule: StoppingRule,
             rounds.setdefault(learner.ensemble.rounds, (n, learner.ensemble))
 
     scheme = SymbolScheme()
+    load = os.getloadavg()[0]
     t0 = time.perf_counter()
     async with truth.agent:
         meta = dataset_meta(truth.agent, f"sim:{ARENA}", seed)
@@ -99,13 +105,45 @@ async def one_run(seed: int, policy: str, held: HeldOutSet, rule: StoppingRule,
     out: dict[str, Any] = {
         "seed": seed, "heldout_seed": seed + 1, "policy": policy, "bps": len(res.data),
         "seconds": round(seconds, 1),
+        "load": [round(load, 1), round(os.getloadavg()[0], 1)],  # at the start and the end
         "train_seconds": round(sum(r.seconds for r in res.rounds), 1),
         "stopped_by": res.stopped_by, "pairs_visited": len(pairs),
         "min_accuracy": min(v["symbol_accuracy"] for v in horizons.values()),
         "max_mse": max(v["mse"] for v in horizons.values()), "horizons": horizons,
         "prequential": res.curve.as_dict()["symbol_error"],
+        # what the robot saw and the true states, to replay other rules afterwards
+        "inputs": [[round(v, 4) for v in row] for row in res.data.inputs().tolist()],
+        "states": [p.state for p in res.data.points],
         "checkpoints": {str(n): await held.score(m, seed + 1) for n, m in sorted(kept.items())}}
     return out
+
+
+async def bps_to_cover(policy: str, seed: int, cap: int = 600) -> int:
+    """BPs `policy` takes to try every (state, decision) pair of the chapter-like machine
+    (`explore.synthetic`, no simulator, no training: the policies that need no model)."""
+    g = chapter_graph()
+    agent = GraphAgent(g, np.random.default_rng(seed), noise_s=0.03, noise_d=0.02)
+    decide = make_policy(policy, seed, g.scheme)
+    rows: list[list[float]] = []
+    seen: set[tuple[str, int]] = set()
+    decision: int | None = None
+    for t in range(cap):
+        event = await agent.next_bp(decision)
+        x = np.array(rows) if rows else np.zeros((0, len(event.s) + 2))
+        decision = decide.decide(Situation(x, np.array([*event.s, event.d])))
+        seen.add((agent.state or "", decision))
+        rows.append([*event.s, event.d, decision])
+        if seen >= set(g.transitions):
+            return t + 1
+    return cap
+
+
+def cover_synthetic(seeds: int) -> None:
+    for policy in ("random", "balanced", "directed"):
+        bps = [asyncio.run(bps_to_cover(policy, s)) for s in range(seeds)]
+        print(json.dumps({"synthetic": "chapter", "policy": policy, "seeds": seeds,
+                          "median_bps_to_cover": statistics.median(bps),
+                          "max_bps_to_cover": max(bps), "bps": bps}))
 
 
 def main() -> None:
@@ -114,16 +152,26 @@ def main() -> None:
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=POLICIES)
     ap.add_argument("--max-bps", type=int, default=StoppingRule().max_bps)
     ap.add_argument("--window", type=int, default=StoppingRule().window)
+    ap.add_argument("--cover-tries", type=int, default=StoppingRule().cover_tries,
+                    help="coverage condition: tries of each decision in every situation seen "
+                    "--cover-seen times")
+    ap.add_argument("--cover-seen", type=int, default=StoppingRule().cover_seen)
     ap.add_argument("--no-stop", action="store_true", help="explore to --max-bps (tuning)")
     ap.add_argument("--checkpoints", type=int, default=0, help="score the model every N BPs")
     ap.add_argument("--figure", type=Path, default=None)
     ap.add_argument("--save", type=Path, default=None, help="folder: pickle data and rounds")
     ap.add_argument("--jsonl", type=Path, default=None, help="also append the runs here")
+    ap.add_argument("--cover-synthetic", type=int, default=0, metavar="N",
+                    help="only: BPs to cover the chapter-like machine, N seeds per policy")
     args = ap.parse_args()
+    if args.cover_synthetic:
+        cover_synthetic(args.cover_synthetic)
+        return
     torch.set_num_threads(1)
     print(f"# machine: {_bench.machine()} (shared: other jobs were running)")
     rule = StoppingRule(window=args.max_bps + 1 if args.no_stop else args.window,
-                        max_bps=args.max_bps)
+                        max_bps=args.max_bps, cover_seen=args.cover_seen,
+                        cover_tries=0 if args.no_stop else args.cover_tries)
     print(f"# rule: {json.dumps(rule.as_dict())}, training: {OnlineConfig()}")
     held = HeldOutSet()
     runs = []
@@ -131,7 +179,8 @@ def main() -> None:
         for seed in args.seeds:
             run = asyncio.run(one_run(seed, policy, held, rule, args.checkpoints, args.save))
             runs.append(run)
-            line = json.dumps({k: v for k, v in run.items() if k != "prequential"})
+            line = json.dumps({k: v for k, v in run.items()
+                               if k not in ("prequential", "inputs", "states")})
             print(line, flush=True)
             if args.jsonl is not None:
                 with args.jsonl.open("a") as f:
