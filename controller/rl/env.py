@@ -7,14 +7,18 @@ the margin, `controller.rl.costs.bumped`) + turn 0.1 + red
 term), one term each. Episodes are truncated after `max_steps`; there is no terminal state.
 
 The environment drives any `Robot` + `Camera` through its own event loop; `make_session(seed)`
-builds a fresh, unopened pair for each `reset` (a new simulated world, or a physical robot).
+builds a fresh, unopened pair for each `reset` (a new simulated world, or a physical robot),
+optionally with a probe of the true pose (`controller.rl.evaluate.Probe`, simulation only).
+`render_mode="rgb_array"` draws `controller.rl.render.TopView` of `scene` (the arena): the pose
+from the probe, else from odometry started at the scene's `start`. Registered ids and the
+keyword options of `gymnasium.make` are `controller.rl.registration`'s.
 """
 
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable
-from typing import Any, ClassVar
+from collections.abc import Callable, Coroutine
+from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -24,30 +28,51 @@ from controller.features import Observation
 from controller.rl.actions import N_ACTIONS, wheel_commands
 from controller.rl.config import RLConfig
 from controller.rl.costs import bumped, is_turn, red_cost, touching
-from controller.rl.runner import Stepper
+from controller.rl.evaluate import Probe
+from controller.rl.render import Image, Scene, TopView
+from controller.rl.runner import Sensed, Stepper
 from drivers.base import Camera, Robot
 
-SessionMaker = Callable[[int], tuple[Robot, Camera]]
+SessionMaker = Callable[[int], tuple[Robot, Camera] | tuple[Robot, Camera, Probe | None]]
+T = TypeVar("T")
 CS_HIGH = 50.0  # generous bound of one colour sector (cs at 0.5 units from 3 rays)
 
 
 class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}  # type: ignore[misc]
+    metadata: ClassVar[dict[str, Any]] = {  # type: ignore[misc]
+        "render_modes": ["rgb_array"], "render_fps": 20}  # the chapter's 50 ms period
 
     def __init__(self, make_session: SessionMaker, config: RLConfig | None = None,
-                 max_steps: int = 500) -> None:
+                 max_steps: int = 500, render_mode: str | None = None,
+                 scene: Scene | None = None, start: tuple[float, float, float] = (0, 0, 0),
+                 ) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
+                             f"None, got {render_mode!r}")
         self.make_session = make_session
         self.config = config or RLConfig()
         self.max_steps = max_steps
+        self.render_mode = render_mode
+        self.scene = scene or Scene(walls=())
+        self.start = start
+        self._view: TopView | None = None
+        self._probe: Probe | None = None
+        self._sensed: Sensed | None = None
         high = np.concatenate([np.ones(8), np.full(8, CS_HIGH)]).astype(np.float32)
         self.observation_space = gym.spaces.Box(np.zeros(16, np.float32), high, dtype=np.float32)
         self.action_space = gym.spaces.Discrete(N_ACTIONS)
-        self._runner = asyncio.Runner()
+        # One loop for the env's life, run a step at a time. Not `asyncio.Runner`: each of its
+        # `run` calls swaps the SIGINT handler, and Python 3.11 then formats the repr of the
+        # finished task, result included (a camera frame), about 4 ms per step.
+        self._loop = asyncio.new_event_loop()
         self._robot: Robot | None = None
         self._camera: Camera | None = None
         self._stepper: Stepper | None = None
         self._commands: list[tuple[int, int]] = []
         self._t = 0
+
+    def _run(self, work: Coroutine[Any, Any, T]) -> T:
+        return self._loop.run_until_complete(work)
 
     @staticmethod
     def vector(obs: Observation) -> npt.NDArray[np.float32]:
@@ -66,13 +91,14 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         super().reset(seed=seed)
         self._close_session()
         session_seed = int(self.np_random.integers(2**31))
-        robot, camera = self.make_session(session_seed)
-        self._runner.run(robot.open())
-        self._runner.run(camera.open())
+        robot, camera, *probe = self.make_session(session_seed)
+        self._probe = probe[0] if probe else None
+        self._run(robot.open())
+        self._run(camera.open())
         self._robot, self._camera = robot, camera
         self._commands = wheel_commands(robot.model, self.config.forward_mm, self.config.turn_rad)
         self._stepper = Stepper(robot, camera, self.config)
-        sensed = self._runner.run(self._stepper.start())
+        sensed = self._sensed = self._run(self._stepper.start())
         self._t = 0
         return self.vector(sensed.obs), {"session_seed": session_seed}
 
@@ -83,25 +109,46 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         a = int(action)
         if not self.action_space.contains(a):
             raise ValueError(f"action must be 0, 1 or 2, got {action!r}")
-        sensed = self._runner.run(self._stepper.step(*self._commands[a]))
+        sensed = self._sensed = self._run(self._stepper.step(*self._commands[a]))
         self._t += 1
         info = {"collided": touching(sensed.obs, self.config.contact_threshold)}
         return (self.vector(sensed.obs), -self.cost(a, sensed.obs), False,
                 self._t >= self.max_steps, info)
+
+    def pose(self) -> tuple[float, float, float]:
+        """Where the robot is: the probe's true pose, else odometry from `start`."""
+        if self._probe is not None:
+            p = self._probe()
+            return p.x, p.y, p.theta
+        if self._sensed is None:
+            return self.start
+        x0, y0, t0 = self.start
+        o = self._sensed.pose
+        c, s = np.cos(t0), np.sin(t0)
+        return x0 + c * o.x - s * o.y, y0 + s * o.x + c * o.y, t0 + o.theta
+
+    def render(self) -> Image | None:
+        if self.render_mode != "rgb_array":
+            return None
+        if self._robot is None or self._sensed is None:
+            raise RuntimeError("call reset() before render()")
+        if self._view is None or self._view.model != self._robot.model:
+            self._view = TopView(self.scene, self._robot.model)
+        return self._view.draw(self.pose(), self._sensed.obs.proximity, self._sensed.frame)
 
     def _close_session(self) -> None:
         if self._robot is not None:
             robot, camera = self._robot, self._camera
             self._robot = self._camera = self._stepper = None
             try:
-                self._runner.run(robot.stop())
+                self._run(robot.stop())
             finally:
-                self._runner.run(robot.close())
+                self._run(robot.close())
                 if camera is not None:
-                    self._runner.run(camera.close())
+                    self._run(camera.close())
 
     def close(self) -> None:
         try:
             self._close_session()
         finally:
-            self._runner.close()
+            self._loop.close()
