@@ -92,9 +92,11 @@ def _reference(name: str) -> Any:
 
 def jobs(args: argparse.Namespace) -> list[tuple[str, str, int, int]]:
     out = [(ref, arena, 0, 0) for arena in args.arenas for ref in ("random", "braitenberg")]
-    for steps in args.steps:  # the small budgets first: they are the ones sure to finish
-        out += [(m, arena, steps, seed) for arena in args.arenas for m in args.methods
-                for seed in args.seeds]
+    # The small budgets first, and within one budget a seed of every method and arena before
+    # the next seed: what an interrupted bench leaves is still a comparison.
+    for steps in args.steps:
+        out += [(m, arena, steps, seed) for seed in args.seeds for arena in args.arenas
+                for m in args.methods]
     return out
 
 

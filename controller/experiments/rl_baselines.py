@@ -19,7 +19,6 @@ from controller.experiments.errors import InputError
 from protocol.files import check_output_path
 
 if TYPE_CHECKING:
-    from controller.rl.baselines import Algorithm
     from controller.rl.config import RLConfig
     from controller.rl.evaluate import Controller
     from drivers.base import Robot
@@ -27,7 +26,7 @@ if TYPE_CHECKING:
 ControllerMaker = Callable[["Robot", int], "Controller"]  # (robot, seed) → a controller
 
 
-def baseline_train(out: Path, algo: Algorithm, arena: str, steps: int, seed: int,
+def baseline_train(out: Path, algo: str, arena: str, steps: int, seed: int,
                    max_steps: int = 500, config: RLConfig | None = None,
                    progress: Callable[[int], None] | None = None) -> dict[str, Any]:
     """Train `algo` for `steps` in `arena` from `seed`; save it to `out`; its header."""

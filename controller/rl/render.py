@@ -2,7 +2,7 @@
 
 Drawn with OpenCV on a NumPy canvas (a frame costs well under a millisecond, so a video of
 every step stays cheap; matplotlib per frame would not). The top view shows the walls and the
-coloured objects of a `Scene`, the robot (body in `ROBOT_RGB`, a dark line for its heading) and
+coloured objects of a `Scene`, the robot (body in `ROBOT_RGB`, a dark stroke for its heading) and
 its 8 IR rays, each as long as the distance its reading stands for (the robot model's response
 table read backwards), so the same picture comes from a simulated or a physical robot. The
 camera frame, scaled up, sits to the right.
@@ -117,10 +117,11 @@ class TopView:
             colour = RAY_RGB if reading > 0 else RAY_SILENT_RGB
             cv2.line(img, self.pixel(sx, sy), self.pixel(ex, ey), colour, 1, cv2.LINE_AA)
         r = max(2, round(self.model.body_radius_mm * self.px_per_unit))
-        centre = self.pixel(x, y)
-        cv2.circle(img, centre, r, ROBOT_RGB, -1, cv2.LINE_AA)
-        tip = self.pixel(x + self.model.body_radius_mm * c, y + self.model.body_radius_mm * s)
-        cv2.line(img, centre, tip, WALL_RGB, max(1, r // 4), cv2.LINE_AA)
+        cv2.circle(img, self.pixel(x, y), r, ROBOT_RGB, -1, cv2.LINE_AA)
+        # the heading from half the radius out, so the centre pixel keeps the body's colour
+        body = self.model.body_radius_mm
+        cv2.line(img, self.pixel(x + 0.5 * body * c, y + 0.5 * body * s),
+                 self.pixel(x + body * c, y + body * s), WALL_RGB, max(1, r // 4), cv2.LINE_AA)
         return self._beside(img, frame)
 
     def _beside(self, top: Image, frame: Image | None) -> Image:
