@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -65,11 +66,11 @@ def test_a_saved_model_loads_and_acts_alike(tmp_path: Path, algo: str) -> None:
 def test_an_rl_model_is_not_a_baseline(tmp_path: Path) -> None:
     npz = tmp_path / "e2.npz"
     save_model(ModularPolicy(), npz)
-    with pytest.raises(ModelFileError, match="e2.npz is an RL model"):
+    with pytest.raises(ModelFileError, match=re.escape("e2.npz is an RL model")):
         load_baseline(npz)
     junk = tmp_path / "junk.zip"
     junk.write_bytes(b"PK\x03\x04 no")
-    with pytest.raises(ModelFileError, match="junk.zip"):
+    with pytest.raises(ModelFileError, match=re.escape("junk.zip")):
         load_baseline(junk)
     with pytest.raises(BaselineError, match="a2c"):
         train_baseline("a2c", None, 10, 0)  # type: ignore[arg-type]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -224,7 +225,7 @@ def test_a_bad_option_is_one_line_naming_it(options: dict[str, Any], named: str)
 
 def test_a_missing_arena_file_is_named(tmp_path: Path) -> None:
     missing = tmp_path / "nowhere.json"
-    with pytest.raises(ArenaError, match="nowhere.json"):
+    with pytest.raises(ArenaError, match=re.escape("nowhere.json")):
         gymnasium.make(E2, arena=str(missing))
 
 
