@@ -5,6 +5,9 @@ inside the functions that use it, so that importing a module of this package sta
 
 - `rigs`: the drivers a behaviour runs on (`build_rig`), random free poses (`free_pose`).
 - `rl`: reactive-learning sessions, training, evaluation and the demo's RL report.
+- `rl_gym`: the registered Gymnasium environments (`ArenaEnv`, from `gymnasium.make`'s options).
+- `rl_baselines`: SB3 DQN / PPO trained on them and any controller evaluated by `rl evaluate`'s
+  metrics from its start poses.
 - `efsm`: the simulated EFSM rig with its ground truth (`sim_truth`), the robot's agent
   (`robot_agent`), exploration, training and evaluation runs.
 - `plan`: planning with the learned EFSM and executing the plan (`plan_run`).
