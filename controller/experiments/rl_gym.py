@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from controller.rl.env import KheperaRLEnv
 from controller.rl.registration import EnvOptionError
-from controller.rl.render import Disc, Scene
+from controller.rl.render import NO_ARENA, Disc, Scene
 
 if TYPE_CHECKING:
     from controller.rl.config import RLConfig
@@ -25,8 +25,6 @@ if TYPE_CHECKING:
     from sim_backend.arena import Arena
 
 OPTIONS = ("arena", "max_steps", "config", "render_mode", "robot", "camera", "random_start")
-#: the top view around a robot with no arena: ±1 m from where odometry started
-NO_ARENA_HALF_SPAN_MM = 1000.0
 
 
 def scene_of(arena: Arena) -> Scene:
@@ -109,7 +107,6 @@ class ArenaEnv(KheperaRLEnv):
             scene = scene_of(arena)
             start = (arena.start.x, arena.start.y, arena.start.theta)
         else:
-            h = NO_ARENA_HALF_SPAN_MM
-            scene, start = Scene(walls=(), bounds=(-h, -h, h, h)), (0.0, 0.0, 0.0)
+            scene, start = NO_ARENA, (0.0, 0.0, 0.0)
         super().__init__(make, _config(options.get("config", {})),
                          _max_steps(options.get("max_steps", 500)), render_mode, scene, start)

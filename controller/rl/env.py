@@ -29,7 +29,7 @@ from controller.rl.actions import N_ACTIONS, wheel_commands
 from controller.rl.config import RLConfig
 from controller.rl.costs import bumped, is_turn, red_cost, touching
 from controller.rl.evaluate import Probe
-from controller.rl.render import Image, Scene, TopView
+from controller.rl.render import NO_ARENA, Image, Scene, TopView
 from controller.rl.runner import Sensed, Stepper
 from drivers.base import Camera, Robot
 
@@ -53,7 +53,7 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         self.config = config or RLConfig()
         self.max_steps = max_steps
         self.render_mode = render_mode
-        self.scene = scene or Scene(walls=())
+        self.scene = scene or NO_ARENA
         self.start = start
         self._view: TopView | None = None
         self._probe: Probe | None = None
@@ -62,8 +62,9 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         self.observation_space = gym.spaces.Box(np.zeros(16, np.float32), high, dtype=np.float32)
         self.action_space = gym.spaces.Discrete(N_ACTIONS)
         # One loop for the env's life, run a step at a time. Not `asyncio.Runner`: each of its
-        # `run` calls swaps the SIGINT handler, and Python 3.11 then formats the repr of the
-        # finished task, result included (a camera frame), about 4 ms per step.
+        # `run` calls swaps the SIGINT handler back, and Python 3.11's `signal.signal` then
+        # formats the repr of the finished task, result and camera frame included: under a
+        # profiler that was most of a step's time.
         self._loop = asyncio.new_event_loop()
         self._robot: Robot | None = None
         self._camera: Camera | None = None

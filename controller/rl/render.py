@@ -56,6 +56,13 @@ class Scene:
             xs = [v for w in self.walls for v in (w[0], w[2])]
             ys = [v for w in self.walls for v in (w[1], w[3])]
             object.__setattr__(self, "bounds", (min(xs), min(ys), max(xs), max(ys)))
+        x0, y0, x1, y1 = self.bounds
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError(f"a scene needs walls or bounds with an area, got {self.bounds}")
+
+
+#: the top view around a robot in no known arena: ±1 m from where its odometry started
+NO_ARENA = Scene(walls=(), bounds=(-1000.0, -1000.0, 1000.0, 1000.0))
 
 
 def ray_lengths(model: RobotModel, proximity: Sequence[int]) -> npt.NDArray[np.float64]:
@@ -75,7 +82,7 @@ class TopView:
         self.scene = scene
         self.model = model
         x0, y0, x1, y1 = scene.bounds
-        span = max(x1 - x0, y1 - y0, 1e-9)
+        span = max(x1 - x0, y1 - y0)
         self.px_per_unit = (TOP_VIEW_PX - 2 * MARGIN_PX) / span
         self.width = round((x1 - x0) * self.px_per_unit) + 2 * MARGIN_PX
         self.height = round((y1 - y0) * self.px_per_unit) + 2 * MARGIN_PX
