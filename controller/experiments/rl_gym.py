@@ -89,7 +89,10 @@ class ArenaEnv(KheperaRLEnv):
         arena = load_arena(str(arena_opt)) if arena_opt is not None else None
         if arena is None and robot is None:
             raise EnvOptionError("option arena: the simulator needs an arena (name or file)")
-        random_start = bool(options.get("random_start", True))
+        random_start = options.get("random_start", True)
+        if not isinstance(random_start, bool):
+            raise EnvOptionError(f"option random_start: expected True or False, got "
+                                 f"{random_start!r}")
         make: SessionMaker
         if robot is not None and camera is not None:
             pair = (robot, camera)

@@ -214,6 +214,7 @@ def test_arena_option_takes_a_file(tmp_path: Path) -> None:
     ({"render_mode": "ascii"}, "render_mode"),
     ({"robot": object(), "camera": object()}, "robot"),
     ({"camera": "http://x"}, "camera"),
+    ({"random_start": "no"}, "random_start"),
 ])
 def test_a_bad_option_is_one_line_naming_it(options: dict[str, Any], named: str) -> None:
     with pytest.raises(EnvOptionError) as info:
