@@ -30,6 +30,7 @@ def weights(model: object) -> list[np.ndarray]:
     return [p.detach().numpy().copy() for p in model.policy.parameters()]  # type: ignore[attr-defined]
 
 
+@pytest.mark.slow
 def test_training_is_seeded() -> None:
     def run(seed: int) -> list[np.ndarray]:
         env = ArenaEnv(arena="e1", max_steps=100)
@@ -92,6 +93,7 @@ def test_evaluation_uses_rl_evaluates_start_poses_and_metrics() -> None:
     assert ours["seeds"] == [0, 1] and len(ours["runs"]) == 2
 
 
+@pytest.mark.slow
 def test_cli_baseline_then_evaluate(tmp_path: Path) -> None:
     runner = CliRunner()
     model = tmp_path / "dqn.zip"
