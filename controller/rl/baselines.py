@@ -11,6 +11,7 @@ same run. A model file is SB3's own zip with our versioned header added as one m
 
 from __future__ import annotations
 
+import copy
 import io
 import json
 import time
@@ -100,7 +101,9 @@ def train_baseline(algo: Algorithm, env: KheperaRLEnv, steps: int, seed: int,
             return True
 
     t0 = time.perf_counter()
-    model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **HYPERPARAMETERS[algo])
+    # a copy: SB3 keeps (and may extend) the policy_kwargs dict it is given
+    model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0,
+                **copy.deepcopy(HYPERPARAMETERS[algo]))
     model.learn(total_timesteps=steps, callback=Progress(), progress_bar=False)
     return BaselineResult(model, algo, steps, seed, time.perf_counter() - t0)
 
