@@ -45,33 +45,28 @@ bench: $(STAMP) ## every benchmark in bench/, one after another (numbers for ben
 		echo; \
 	done
 
+# $(call need,COMMAND,DEBIAN-PACKAGE,WHY): root on Debian gets the package installed; anyone
+# else is told how.
+need = command -v $(1) >/dev/null 2>&1 || { \
+	if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+		echo "installing $(2) ($(3))"; \
+		apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(2) >/dev/null; \
+	else \
+		echo "make test needs $(1) ($(3)):" >&2; \
+		echo "  sudo apt-get install $(2)   (Debian/Ubuntu)" >&2; \
+		exit 1; \
+	fi; }
+
 # The MQTT tests start a real Mosquitto broker on a free port, and the live view's tests drive
 # Debian's headless Chromium (Playwright, never a downloaded browser). Root on Debian gets both
 # installed; anyone else is told how.
 services:
-	@command -v mosquitto >/dev/null 2>&1 || { \
-		if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-			echo "installing mosquitto (the MQTT tests start a broker on a free port)"; \
-			apt-get update -qq && \
-			DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mosquitto >/dev/null; \
-		else \
-			echo "make test needs the mosquitto binary for the MQTT tests:" >&2; \
-			echo "  sudo apt-get install mosquitto   (Debian/Ubuntu)" >&2; \
-			exit 1; \
-		fi; }
+	@$(call need,mosquitto,mosquitto,the MQTT tests start a broker on a free port)
 	@command -v openssl >/dev/null 2>&1 || { \
 		echo "make test needs openssl for the TLS telemetry test: sudo apt-get install openssl" >&2; \
 		exit 1; }
-	@command -v chromium >/dev/null 2>&1 || { \
-		if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-			echo "installing chromium (the live view's tests drive a headless browser)"; \
-			apt-get update -qq && \
-			DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; \
-		else \
-			echo "make test needs Debian's chromium for the live view's browser tests:" >&2; \
-			echo "  sudo apt-get install chromium   (Debian/Ubuntu; no browser is downloaded)" >&2; \
-			exit 1; \
-		fi; }
+	@$(call need,chromium,chromium,the live view's tests drive a headless browser; none is downloaded)
 
 clean: ## remove the virtual environment, the demo's report and caches
 	rm -rf $(VENV) report .pytest_cache .mypy_cache .ruff_cache

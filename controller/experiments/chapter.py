@@ -15,7 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from controller.experiments.efsm import robot_agent, sim_truth
+from controller.experiments.efsm import exploration_rig
 from controller.experiments.errors import InputError
 from protocol.files import check_output_path
 
@@ -54,14 +54,7 @@ async def chapter_explore_run(out: Path | None, seed: int, arena: str | None = N
 
     from controller.efsm.explore.run import dataset_meta, explore, random_decider
 
-    if (arena is None) == (port is None) or (port is not None and camera is None):
-        raise InputError("give --arena ARENA, or --port URL and --camera URL")
-    if arena is not None:
-        truth = sim_truth(arena, seed)
-        agent, labeller, source = truth.agent, truth.label, f"sim:{arena}"
-    else:
-        agent, labeller, source = robot_agent(str(port), str(camera), speed), None, \
-            f"serial:{port}"
+    agent, labeller, source = exploration_rig(arena, port, camera, speed, seed)
     chapter_agent(agent)
     meta = dataset_meta(agent, source, seed, regime="chapter", refractory_mm=0.0)
     async with agent:

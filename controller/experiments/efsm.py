@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from controller.efsm.data.dataset import EfsmDataset
     from controller.efsm.data.preprocess import PreprocessReport
     from controller.efsm.explore.agent import BranchingAgent
+    from controller.efsm.explore.run import Labeller
     from controller.efsm.models.train import TrainResult
     from controller.efsm.truth.sim import SimGroundTruth
     from sim_backend.arena import Arena
@@ -105,6 +106,18 @@ def robot_agent(port: str, camera: str, speed: float = 1.0) -> BranchingAgent:
     return BranchingAgent(SerialRobot(port, clock=clock), OpenCVCamera(camera))
 
 
+def exploration_rig(arena: str | None, port: str | None, camera: str | None, speed: float,
+                    seed: int) -> tuple[BranchingAgent, Labeller | None, str]:
+    """The agent to explore with, its true-state labeller (simulation only) and the dataset's
+    source: the simulated `arena`, or the robot at `port` with its `camera`."""
+    if (arena is None) == (port is None) or (port is not None and camera is None):
+        raise InputError("give --arena ARENA, or --port URL and --camera URL")
+    if arena is not None:
+        truth = sim_truth(arena, seed)
+        return truth.agent, truth.label, f"sim:{arena}"
+    return robot_agent(str(port), str(camera), speed), None, f"serial:{port}"
+
+
 async def explore_run(out: Path, branching_points: int | None, seed: int,
                       arena: str | None = None, port: str | None = None,
                       camera: str | None = None, speed: float = 1.0, progress: bool = False,
@@ -122,16 +135,9 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
     from controller.efsm.explore.policies import POLICIES, make_policy
     from controller.efsm.explore.run import dataset_meta
 
-    if (arena is None) == (port is None) or (port is not None and camera is None):
-        raise InputError("give --arena ARENA, or --port URL and --camera URL")
     if policy not in POLICIES:
         raise InputError(f"--policy {policy!r}: expected one of {', '.join(POLICIES)}")
-    if arena is not None:
-        truth = sim_truth(arena, seed)
-        agent, labeller, source = truth.agent, truth.label, f"sim:{arena}"
-    else:
-        agent, labeller, source = robot_agent(str(port), str(camera), speed), None, \
-            f"serial:{port}"
+    agent, labeller, source = exploration_rig(arena, port, camera, speed, seed)
     meta = dataset_meta(agent, source, seed)
     chosen = make_policy(policy, seed, SymbolScheme.from_meta(meta))
     live = None
