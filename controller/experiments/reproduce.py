@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import multiprocessing
 import sys
 import time
 from collections.abc import Callable
@@ -237,7 +238,10 @@ def reproduce(out: Path, budget: Budget = FULL, seed: int = 0,
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     on_stage(f"EFSM in both modes and RL in E1/E2, {budget.workers} worker process(es)")
-    with ProcessPoolExecutor(max_workers=max(1, budget.workers)) as pool, \
+    # spawn: a forked child of a process with threads (torch's, a test runner's) can inherit a
+    # held lock and wait on it for ever
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=max(1, budget.workers), mp_context=context) as pool, \
             Progress(TextColumn("reproduce"), BarColumn(), MofNCompleteColumn(),
                      TextColumn("{task.fields[last]}"), TimeElapsedColumn()) as bar:
         jobs: dict[Future[dict[str, Any]], str] = {
