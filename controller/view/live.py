@@ -155,10 +155,18 @@ class EmulatorView:
         self.emulator = emulator
         self.hub = Hub(scene(emulator.firmware.model, world.arena, source, "true",
                              controls=True))
-        controls = EmulatorControls(emulator)
+        # A control publishes the world as it is now: re-sending the last polled snapshot would
+        # show "paused" beside a pose from before the pause, and the next poll would move it.
+        controls = EmulatorControls(emulator, on_change=self._publish_now)
         self.hub.panels["sim"] = controls.state
         self.server = ViewServer({"": self.hub}, host, port, controls)
         self._task: asyncio.Task[None] | None = None
+
+    def _publish_now(self) -> None:
+        from controller.view.sim import emulator_snapshot
+
+        snapshot = emulator_snapshot(self.emulator, self.hub.version + 1)
+        self.hub.publish(lambda: snapshot)
 
     async def start(self) -> str:
         from controller.view.sim import emulator_snapshots
