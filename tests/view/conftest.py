@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import os
 import shutil
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
@@ -27,6 +28,8 @@ CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 async def browser() -> AsyncIterator[Any]:
     playwright = pytest.importorskip("playwright.async_api")
     if not Path(CHROMIUM).exists():
+        if os.environ.get("CI"):  # `make test` installs it: in CI a missing browser is a failure
+            pytest.fail(f"{CHROMIUM} is missing: `make services` should have installed chromium")
         pytest.skip("Debian's chromium is not installed (apt-get install chromium; "
                     "`make services` installs it as root)")
     async with playwright.async_playwright() as p:
