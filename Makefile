@@ -25,7 +25,7 @@ $(STAMP): pyproject.toml
 		"khepera-maps needs Python >= 3.11; this is " + sys.version.split()[0] + \
 		" (make PYTHON=python3.11 ...)")'
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q -e '.[dev,sb3]'
+	$(BIN)/pip install -q -e '.[dev,sb3,sweep]'
 	@touch $@
 
 demo: $(STAMP) ## run the demo on the simulator; writes ./report/ (about 2.5 minutes)

@@ -31,7 +31,7 @@ def test_fresh_clone_installs_before_running(project: Path) -> None:
     for target in ("demo", "test"):
         plan = _dry_run(project, target)
         assert "-m venv .venv" in plan
-        assert "pip install -q -e '.[dev,sb3]'" in plan
+        assert "pip install -q -e '.[dev,sb3,sweep]'" in plan
         # the job itself comes after the set-up
         assert plan.index("pip install") < plan.index(".venv/bin/khepera demo"
                                                        if target == "demo"
@@ -54,7 +54,7 @@ def test_newer_pyproject_reinstalls(project: Path) -> None:
     stamp.touch()
     later = stamp.stat().st_mtime + 10
     os.utime(project / "pyproject.toml", (later, later))
-    assert "pip install -q -e '.[dev,sb3]'" in _dry_run(project, "demo")
+    assert "pip install -q -e '.[dev,sb3,sweep]'" in _dry_run(project, "demo")
 
 
 def test_help_lists_every_job(project: Path) -> None:

@@ -8,7 +8,7 @@ exit codes: `controller.cli.app`.
 """
 
 # Subcommand modules register on import: khepera sim, conformance, doctor, rl, arena, config,
-# efsm, run (and replay), plan, demo, view.
+# efsm, run (and replay), plan, demo, view, sweep.
 from controller.cli import (  # noqa: F401
     arena,
     config,
@@ -21,6 +21,7 @@ from controller.cli import (  # noqa: F401
     rl,
     run,
     sim,
+    sweep,
     view,
 )
 from controller.cli.app import app

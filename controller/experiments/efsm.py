@@ -107,13 +107,15 @@ def robot_agent(port: str, camera: str, speed: float = 1.0) -> BranchingAgent:
 
 
 def exploration_rig(arena: str | None, port: str | None, camera: str | None, speed: float,
-                    seed: int) -> tuple[BranchingAgent, Labeller | None, str]:
+                    seed: int, camera_noise: float | None = None
+                    ) -> tuple[BranchingAgent, Labeller | None, str]:
     """The agent to explore with, its true-state labeller (simulation only) and the dataset's
-    source: the simulated `arena`, or the robot at `port` with its `camera`."""
+    source: the simulated `arena` (camera noise σ `camera_noise`, None: the preset's), or the
+    robot at `port` with its `camera`."""
     if (arena is None) == (port is None) or (port is not None and camera is None):
         raise InputError("give --arena ARENA, or --port URL and --camera URL")
     if arena is not None:
-        truth = sim_truth(arena, seed)
+        truth = sim_truth(arena, seed, camera_noise)
         return truth.agent, truth.label, f"sim:{arena}"
     return robot_agent(str(port), str(camera), speed), None, f"serial:{port}"
 
@@ -122,13 +124,15 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
                       arena: str | None = None, port: str | None = None,
                       camera: str | None = None, speed: float = 1.0, progress: bool = False,
                       policy: str = "balanced", max_branching_points: int = 600,
-                      view: str | None = None) -> EfsmDataset:
+                      view: str | None = None, camera_noise: float | None = None
+                      ) -> EfsmDataset:
     """Explore with on-line training (`controller.efsm.explore.online`), in the simulated
     `arena` or on the robot at `port` with its `camera` (training then runs in a worker
     process); the dataset is rewritten to `out` after every BP. `branching_points` None: until
     the stopping rule says stop, at most `max_branching_points`; a number: the chapter's
     fixed budget. Decisions by `policy` (random | balanced | directed | uncertain), seeded by
-    `seed`. `view` HOST:PORT serves the live page (`controller.view`)."""
+    `seed`. `view` HOST:PORT serves the live page (`controller.view`). `camera_noise`: the
+    simulated camera's σ (None: the preset's)."""
     check_output_path(out)
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.explore.online import Learner, OnlineConfig, explore_online, rule_for
@@ -137,7 +141,8 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
 
     if policy not in POLICIES:
         raise InputError(f"--policy {policy!r}: expected one of {', '.join(POLICIES)}")
-    agent, labeller, source = exploration_rig(arena, port, camera, speed, seed)
+    agent, labeller, source = exploration_rig(arena, port, camera, speed, seed,
+                                               camera_noise)
     meta = dataset_meta(agent, source, seed)
     chosen = make_policy(policy, seed, SymbolScheme.from_meta(meta))
     live = None
