@@ -62,14 +62,16 @@ def sweep_cmd(
     def progress(done: int, of: int, what: str) -> None:
         typer.echo(f"[{done}/{of}] {what}", err=True)
 
+    received: list[int] = []
     try:
-        with _signals_as_exit():
+        with _signals_as_interrupt(received):
             outcome = run_sweep(spec, out, address=address, num_cpus=num_cpus,
                                 progress=progress)
     except KeyboardInterrupt:
-        typer.echo(f"interrupted: finished runs are kept in {out / 'runs'}; the same command "
-                   "runs only the rest", err=True)
-        raise typer.Exit(130) from None
+        signum = received[0] if received else signal.SIGINT
+        typer.echo(f"{signal.Signals(signum).name}: finished runs are kept in {out / 'runs'}; "
+                   "the same command runs only the rest", err=True)
+        raise typer.Exit(128 + signum) from None
     runs = outcome.table["runs"]
     for failure in outcome.failed:
         typer.echo(f"error: {failure}", err=True)
@@ -82,13 +84,15 @@ def sweep_cmd(
 
 
 @contextmanager
-def _signals_as_exit() -> Iterator[None]:
+def _signals_as_interrupt(received: list[int]) -> Iterator[None]:
     """SIGTERM and SIGHUP end the sweep as Ctrl-C does (queued tasks cancelled, the table of
-    the finished runs written), with exit code 128 + N."""
-    from controller.signals import SignalExit
+    the finished runs written); the signal is appended to `received`. They raise
+    KeyboardInterrupt, not `SignalExit`: Ray's `wait` turns any SystemExit raised by a handler
+    inside it into SystemExit(1)."""
 
     def stop(signum: int, frame: FrameType | None) -> None:
-        raise SignalExit(signum)
+        received.append(signum)
+        raise KeyboardInterrupt
 
     previous = {}
     for sig in (signal.SIGTERM, signal.SIGHUP):

@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import signal
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -27,6 +28,7 @@ from controller.experiments.sweep_runs import KINDS, Runner, check_cell, check_v
 from protocol.errors import KheperaError
 
 RUN_FORMAT, RUN_VERSION = "khepera-sweep-run", 1
+WAIT_S = 0.5  # how often the driver looks up from Ray for a signal
 MAX_RUNS = 100_000  # a typo such as 0-99999999 is refused before anything is submitted
 
 
@@ -206,7 +208,11 @@ def run_sweep(spec: Spec, out: Path, address: str | None = None, num_cpus: int |
                 outcome.submitted = [run_key(spec.kind, spec.params(c), s) for c, s in todo]
                 try:
                     while pending:
-                        ready, _ = ray.wait(list(pending), num_returns=1)
+                        # a timeout, so that Ctrl-C is seen within a second, not at the
+                        # next run's end
+                        ready, _ = ray.wait(list(pending), num_returns=1, timeout=WAIT_S)
+                        if not ready:
+                            continue
                         cell, seed = pending.pop(ready[0])
                         what = f"{_label(cell)} seed {seed}"
                         try:
@@ -247,11 +253,21 @@ def ray_session(address: str | None, num_cpus: int | None) -> Iterator[Any]:
         return
     if address is not None and num_cpus is not None:
         raise SweepError("--num-cpus is for a local Ray; a cluster at --address has its own")
+    # Ray's core replaces the process's SIGTERM handler with one that aborts (exit 134, no
+    # table): the caller's handlers are put back once it has started.
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGHUP)}
     try:
         ray.init(address=address, num_cpus=num_cpus, include_dashboard=False,
                  log_to_driver=False, configure_logging=False)
     except ConnectionError as exc:
         raise RayUnreachable(f"--address {address}: {exc}") from None
+    except BaseException:  # e.g. Ctrl-C while the local Ray starts: stop what has started
+        ray.shutdown()
+        raise
+    finally:
+        for sig, handler in handlers.items():
+            if handler is not None:
+                signal.signal(sig, handler)
     try:
         yield ray
     finally:

@@ -181,8 +181,7 @@ async def rl_run(params: dict[str, Any], seed: int) -> dict[str, float | None]:
     out: dict[str, float | None] = {m: summary[m]["mean"] for m in METRICS}  # type: ignore[index]
     out.update(gaussians_c=float(result.policy.net_c.size),
                gaussians_a=float(result.policy.net_a.size),
-               train_collision_steps=float(result.collision_steps),
-               train_seconds=result.seconds)
+               train_collision_steps=float(result.collision_steps))
     return out
 
 
@@ -210,8 +209,7 @@ async def efsm_run(params: dict[str, Any], seed: int) -> dict[str, float | None]
     await ev.held.truth.agent.__aexit__(None, None, None)
     horizons: dict[str, dict[str, float]] = ev.report["horizons"]
     out: dict[str, float | None] = {"branching_points": float(len(data)),
-                                    "train_mse": fit.fit.mse,
-                                    "train_seconds": fit.fit.seconds}
+                                    "train_mse": fit.fit.mse}
     for h, row in horizons.items():
         out[f"symbol_accuracy_h{h}"] = row["symbol_accuracy"]
         out[f"mse_h{h}"] = row["mse"]
