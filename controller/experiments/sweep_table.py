@@ -143,18 +143,29 @@ def _lines(ax: Any, spec: Spec, rows: list[dict[str, Any]], name: str) -> None:
     ax.legend(fontsize=8)
 
 
+def heat_grid(spec: Spec, rows: list[dict[str, Any]], name: str) -> Any:
+    """The means of `name` as an array [index of the 2nd key's value, index of the 1st's]."""
+    import numpy as np
+
+    (_, vx), (_, vy) = spec.grid.items()
+    grid = np.full((len(vy), len(vx)), np.nan)
+    for i, row in enumerate(rows):  # cells are in product order: 1st key outer, 2nd inner
+        mean = row["metrics"][name]["mean"]
+        grid[i % len(vy), i // len(vy)] = math.nan if mean is None else mean
+    return grid
+
+
 def _heat(fig: Any, ax: Any, spec: Spec, rows: list[dict[str, Any]], name: str) -> None:
     import numpy as np
 
     (kx, vx), (ky, vy) = spec.grid.items()
-    grid = np.full((len(vy), len(vx)), np.nan)
-    for i, row in enumerate(rows):  # cells are in product order: x outer, y inner
-        mean = row["metrics"][name]["mean"]
-        grid[i % len(vy), i // len(vy)] = math.nan if mean is None else mean
+    grid = heat_grid(spec, rows, name)
     image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+    middle = np.nanmean(grid)
     for (y, x), v in np.ndenumerate(grid):
-        if not math.isnan(v):
-            ax.text(x, y, f"{v:.3g}", ha="center", va="center", color="w", fontsize=8)
+        if not math.isnan(v):  # dark text on viridis' bright half
+            ax.text(x, y, f"{v:.3g}", ha="center", va="center", fontsize=8,
+                    color="k" if v > middle else "w")
     ax.set_xticks(range(len(vx)), [_cell_text(v) for v in vx])
     ax.set_yticks(range(len(vy)), [_cell_text(v) for v in vy])
     ax.set_xlabel(kx)

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from controller.cli import app
 from controller.experiments.sweep import SweepError, make_spec, parse_seeds
-from controller.experiments.sweep_table import write_table
+from controller.experiments.sweep_table import heat_grid, write_table
 from protocol.errors import KheperaError
 
 
@@ -87,3 +87,15 @@ def test_table_means_and_t_intervals_on_known_numbers(tmp_path: Path) -> None:
     assert rows[1]["score_n"] == "1" and rows[2]["score_mean"] == ""
     assert table["figures"] == ["sweep_score.png", "sweep_other.png"]
     assert (tmp_path / "sweep_score.png").stat().st_size > 0
+
+
+def test_heat_map_puts_each_cell_at_its_values(tmp_path: Path) -> None:
+    spec = make_spec("rl", ["epsilon=0.1,0.2,0.3", "p1=1,1.5"], "0")
+    records = [_record(c, 0, 10 * c["epsilon"] + 100 * c["p1"]) for c in spec.cells()
+               if c != {"epsilon": 0.2, "p1": 1}]
+    table = write_table(tmp_path, spec, records)
+    grid = heat_grid(spec, table["cells"], "score")
+    assert grid.shape == (2, 3)  # rows: p1, columns: epsilon
+    assert grid[1, 2] == pytest.approx(153.0) and grid[0, 0] == pytest.approx(101.0)
+    assert math.isnan(grid[0, 1])  # the cell without a run
+    assert table["figures"] == ["sweep_score.png", "sweep_other.png"]
