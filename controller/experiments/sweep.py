@@ -16,6 +16,7 @@ import hashlib
 import itertools
 import json
 import signal
+import socket
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -28,6 +29,7 @@ from controller.experiments.sweep_runs import KINDS, Runner, check_cell, check_v
 from protocol.errors import KheperaError
 
 RUN_FORMAT, RUN_VERSION = "khepera-sweep-run", 1
+CONNECT_S = 5.0  # to reach a cluster's head at --address
 WAIT_S = 0.5  # how often the driver looks up from Ray for a signal
 MAX_RUNS = 100_000  # a typo such as 0-99999999 is refused before anything is submitted
 
@@ -253,6 +255,8 @@ def ray_session(address: str | None, num_cpus: int | None) -> Iterator[Any]:
         return
     if address is not None and num_cpus is not None:
         raise SweepError("--num-cpus is for a local Ray; a cluster at --address has its own")
+    if address is not None:
+        _check_reachable(address)
     # Ray's core replaces the process's SIGTERM handler with one that aborts (exit 134, no
     # table): the caller's handlers are put back once it has started.
     handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGHUP)}
@@ -272,3 +276,16 @@ def ray_session(address: str | None, num_cpus: int | None) -> Iterator[Any]:
         yield ray
     finally:
         ray.shutdown()
+
+
+def _check_reachable(address: str) -> None:
+    """A HOST:PORT that nothing answers on fails in seconds (Ray itself retries for minutes);
+    `auto` and `ray://…` are left to Ray."""
+    host, sep, port = address.rpartition(":")
+    if not sep or "://" in address or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=CONNECT_S).close()
+    except OSError as exc:
+        raise RayUnreachable(f"--address {address}: no Ray head answers there "
+                             f"({exc.strerror or exc})") from None
