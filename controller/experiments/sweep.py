@@ -261,7 +261,8 @@ def ray_session(address: str | None, num_cpus: int | None) -> Iterator[Any]:
     # table): the caller's handlers are put back once it has started.
     handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGHUP)}
     try:
-        ray.init(address=address, num_cpus=num_cpus, include_dashboard=False,
+        # "local": a new Ray of our own, never one found running on this machine by chance
+        ray.init(address=address or "local", num_cpus=num_cpus, include_dashboard=False,
                  log_to_driver=False, configure_logging=False)
     except ConnectionError as exc:
         raise RayUnreachable(f"--address {address}: {exc}") from None
