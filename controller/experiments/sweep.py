@@ -220,10 +220,11 @@ def run_sweep(spec: Spec, out: Path, address: str | None = None, num_cpus: int |
                         try:
                             result = ray.get(ready[0])
                         except ray.exceptions.RayTaskError as exc:  # a bug: keep its traceback
-                            outcome.failed.append(f"{what}: {exc}")
-                            continue
-                        if "error" in result:  # an expected failure: one line
+                            result = {"error": str(exc)}
+                        if "error" in result:  # an expected failure is one line
                             outcome.failed.append(f"{what}: {result['error']}")
+                            if progress is not None:
+                                progress(len(done), total, f"{what} failed (see the end)")
                             continue
                         key = run_key(spec.kind, spec.params(cell), seed)
                         record = {"format": RUN_FORMAT, "version": RUN_VERSION,
