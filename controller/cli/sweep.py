@@ -36,8 +36,9 @@ def sweep_cmd(
                                               "(the key `steps` in every cell)")] = None,
     settings: Annotated[list[str] | None, typer.Option("--set", help="KEY=VALUE, the same in "
                                                        "every cell; repeatable")] = None,
-    address: Annotated[str | None, typer.Option("--address", help="A running Ray cluster "
-                                                "(e.g. ray://head:10001 or auto); default: a "
+    address: Annotated[str | None, typer.Option("--address", help="A running Ray cluster: "
+                                                "its head's HOST:PORT (ray start --head), or "
+                                                "auto on one of its nodes; default: a new "
                                                 "local Ray")] = None,
     num_cpus: Annotated[int | None, typer.Option("--num-cpus", min=1, help="Local Ray: CPUs "
                                                  "(parallel runs); default all")] = None,
