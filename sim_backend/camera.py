@@ -29,6 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from protocol.robot_model import CameraModel
+from sim_backend import kernels
 from sim_backend.arena import Arena
 from sim_backend.raycast import FloatArray, Geometry, RayHits
 from sim_backend.sensors import RayFan
@@ -119,6 +120,18 @@ class CameraRenderer:
         wall_rgb = np.array(arena.wall_colour, dtype=np.float64)
         self.wall_shades32 = self._packed(
             self._palette_colours(wall_rgb[None, :] * levels[:, None]))
+        # the compiled kernel's view of the same tables: (k, 3) colours, the fixed edges
+        self.reference = False
+        self._colours = np.concatenate([self.palette.reshape(4, w, 4)[:2, 0, :3],
+                                        self._rgb(self.wall_shades32),
+                                        self._rgb(self.object_colours32)])
+        self._kernel_edges = np.array([self._edges[0, 0, 0], self._edges[0, 1, 0],
+                                       self._half - 0.5])
+        self._no_noise = np.zeros(0, dtype=np.uint8)
+
+    @staticmethod
+    def _rgb(packed: npt.NDArray[np.uint32]) -> npt.NDArray[np.uint8]:
+        return np.ascontiguousarray(packed.view(np.uint8).reshape(-1, 4)[:, :3])
 
     def _palette_colours(self, rgb: FloatArray) -> npt.NDArray[np.uint8]:
         packed: npt.NDArray[np.uint8] = np.clip(np.rint(rgb), self.cut, 255 - self.cut).astype(
@@ -132,7 +145,21 @@ class CameraRenderer:
         packed: npt.NDArray[np.uint32] = out.view(np.uint32).reshape(-1)
         return packed
 
-    def render(self, hits: RayHits, rng: np.random.Generator) -> Frame:
+    def render(self, hits: RayHits, rng: np.random.Generator, first: int = 0) -> Frame:
+        """The frame of the hits of rays `first`, `first` + 1, … (one per column), by the
+        compiled kernel (`kernels.draw_frame`), or by `render_reference` if `reference` is
+        set; both draw the same noise offset."""
+        if self.reference:
+            return self.render_reference(hits.part(slice(first, first + self.width)), rng)
+        offset = int(rng.integers(0, NOISE_BANK)) if self.noise is not None else 0
+        frame: Frame = kernels.draw_frame(
+            hits.depth, hits.item_index, hits.wall_incidence, first, self.cos_col,
+            self._kernel_edges, self._object_top_edge, self.height, self._colours, SHADES,
+            self.noise if self.noise is not None else self._no_noise, offset)
+        return frame
+
+    def render_reference(self, hits: RayHits, rng: np.random.Generator) -> Frame:
+        """`render` in numpy: the reference the compiled kernel is held to, bit for bit."""
         w, h1 = self.width, self.height + 1
         front = hits.hits_object
         # walls, and objects if one is in front anywhere, in one pass: rows[i] = (first row at

@@ -22,6 +22,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from sim_backend import kernels
 from sim_backend.arena import Arena
 
 FloatArray = npt.NDArray[np.float64]
@@ -123,8 +124,11 @@ class Geometry:
             [self.wall_reflectivity, self.object_reflectivity, [0.0]])
         self._basis = self._item_basis()
         self._circle_r2 = np.concatenate([[-1.0], self.circ_r2])[:, None]  # the zero row misses
+        self._circle_r2_flat = np.ascontiguousarray(self._circle_r2[:, 0])
         self._identity = _pose_terms(0.0, 0.0, 0.0)
         self._scratch: tuple[tuple[int, int, int], FloatArray, npt.NDArray[np.bool_]] | None = None
+        #: cast with the numpy reference instead of the compiled kernel (tests, bench --reference)
+        self.reference = False
 
     def _item_basis(self) -> FloatArray:
         """B of shape (N_POSE, M · N_FEATURES): item rows = (pose terms @ B).reshape(M, F).
@@ -184,7 +188,17 @@ class Geometry:
         return self.hits(product(self.items_at(self._identity), features), np.arange(len(ox)))
 
     def hits(self, y: FloatArray, ar: IntArray) -> RayHits:
-        """Nearest hits from the (M, R) products of item rows and ray feature columns.
+        """Nearest hits from the (M, R) products of item rows and ray feature columns, by the
+        compiled kernel (`kernels.nearest`), or by `hits_reference` if `reference` is set."""
+        if self.reference:
+            return self.hits_reference(y, ar)
+        w1 = self.n_walls + 1
+        depth, index, incidence = kernels.nearest(y, w1, (y.shape[0] - 4 * w1) // 2,
+                                                  self._circle_r2_flat)
+        return RayHits(depth, index, depth[1] < depth[0], incidence)
+
+    def hits_reference(self, y: FloatArray, ar: IntArray) -> RayHits:
+        """`hits` in numpy: the reference the compiled kernel is held to, bit for bit.
 
         The wall and the circle distances go into one (2, K, R) array (K rows per kind, the
         shorter block padded with rows that never hit), so that one `where`, one `argmin` and

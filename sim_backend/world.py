@@ -27,7 +27,7 @@ import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -35,6 +35,7 @@ import pymunk
 from pymunk._chipmunk import lib as chipmunk
 
 from protocol.robot_model import RobotModel, load_robot_model
+from sim_backend import kernels
 from sim_backend.arena import Arena, check_start
 from sim_backend.camera import CameraRenderer, Frame
 from sim_backend.raycast import FanCaster, FloatArray, Geometry, RayHits
@@ -153,6 +154,7 @@ class World:
                                  and np.all(surfaces == surfaces[0]) else None)
         self._dark = np.full(8, float(m.ambient.dark))
         self._reading_range = np.array([0.0, float(READING_MAX)])
+        self._no_noise = np.zeros(0)
         self._sensor_x = np.array([p[0] for p in poses])
         self._sensor_y = np.array([p[1] for p in poses])
         self._sensor_facing = np.radians([p[2] for p in poses])
@@ -188,6 +190,16 @@ class World:
         #: index for very large arenas (bench/sim.py forces either to compare them)
         self.caster: Callable[[FloatArray, FloatArray, FloatArray, FloatArray], RayHits] = (
             self.geometry.cast if n_items <= VECTOR_LIMIT else self.pymunk_caster)
+
+    @property
+    def reference(self) -> bool:
+        """Cast and draw with the numpy reference implementations instead of the compiled
+        kernels (`sim_backend.kernels`); the same numbers bit for bit, only slower."""
+        return self.geometry.reference
+
+    @reference.setter
+    def reference(self, value: bool) -> None:
+        self.geometry.reference = self.renderer.reference = value
 
     # --- motion ---------------------------------------------------------------------------
     def set_wheel_speeds(self, left: float, right: float) -> None:
@@ -306,8 +318,11 @@ class World:
     def ir_noise_free(self) -> FloatArray:
         """The 8 proximity readings before noise and rounding (for calibration and tests)."""
         hits, part = self._cast(), self._ir_part
-        t = hits.depth[:, part].min(0)
-        d = (t - self._ir_back) * self._ir_axial  # < 0 reads as 0: the curve's left end
+        if self.reference:
+            t = hits.depth[:, part].min(0)
+            d = (t - self._ir_back) * self._ir_axial  # < 0 reads as 0: the curve's left end
+        else:
+            d = kernels.ir_depths(hits.depth, 0, self._ir_back, self._ir_axial)
         if self._ir_mean_uniform is not None:
             uniform: FloatArray = self._ir_mean_uniform @ self.ir_curve(d)
             return uniform
@@ -333,6 +348,15 @@ class World:
         return self._noisy_reading(value, self.model.ambient.noise_sigma)
 
     def _noisy_reading(self, value: FloatArray, sigma: float) -> npt.NDArray[np.int64]:
+        if self.reference:
+            return self._noisy_reading_reference(value, sigma)
+        noise = (cast(FloatArray, self.rng.standard_normal(value.shape[0])) if sigma > 0
+                 else self._no_noise)
+        reading: npt.NDArray[np.int64] = kernels.readings(value, noise, sigma, float(READING_MAX))
+        return reading
+
+    def _noisy_reading_reference(self, value: FloatArray, sigma: float
+                                 ) -> npt.NDArray[np.int64]:
         if sigma > 0:
             value = value + sigma * self.rng.standard_normal(value.shape[0])
         # interp through (0, 0) and (max, max) clamps to 0..max exactly (x ↦ 1.0 · x in
@@ -344,13 +368,17 @@ class World:
     def colour_range(self) -> FloatArray:
         """`colour_range_values` of the colour rays, with the per-arena lookups precomputed."""
         hits, part = self._cast(), self._colour_part
-        red = self._red_by_index[hits.object_index[part]] & hits.hits_object[part]
-        inv = red / np.maximum(hits.object_t[part], 1e-9)  # a red hit is the nearest thing
+        if self.reference:
+            red = self._red_by_index[hits.object_index[part]] & hits.hits_object[part]
+            inv = red / np.maximum(hits.object_t[part], 1e-9)  # a red hit is the nearest thing
+        else:
+            inv = kernels.red_inverse(hits.depth, hits.item_index, part.start, len(
+                self.colour_fan), self._red_by_index)
         out: FloatArray = self._cr_groups @ inv
         return out
 
     def camera(self) -> Frame:
-        return self.renderer.render(self._cast().part(self._camera_part), self.rng)
+        return self.renderer.render(self._cast(), self.rng, self._camera_part.start or 0)
 
     # --- state ----------------------------------------------------------------------------
     def snapshot(self) -> WorldState:
