@@ -66,14 +66,22 @@ def best(make: Callable[[], World], steps: int, camera: bool, repeat: int,
 WALL_CLOCK: list[float] = []  # best wall-clock rate of each `best` call, in call order
 
 
-def headline(make: Callable[[], World], steps: int, repeat: int) -> dict[str, tuple[float, float]]:
-    """Best (CPU, wall-clock) steps/s of camera on/off, vectorised/baseline, taking turns."""
-    runs = {"cam": (steps, True, False), "no_cam": (steps, False, False),
-            "base_cam": (steps // 4, True, True), "base_no_cam": (steps // 4, False, True)}
+def headline(make: Callable[[], World], steps: int, repeat: int, reference: bool = False
+             ) -> dict[str, tuple[float, float]]:
+    """Best (CPU, wall-clock) steps/s of camera on/off, vectorised/baseline, taking turns;
+    with `reference`, also the vectorised runs on the numpy reference path (`World.reference`:
+    the code before the compiled kernels)."""
+    runs = {"cam": (steps, True, False, False), "no_cam": (steps, False, False, False),
+            "base_cam": (steps // 4, True, True, False),
+            "base_no_cam": (steps // 4, False, True, False)}
+    if reference:
+        runs |= {"ref_cam": (steps, True, False, True), "ref_no_cam": (steps, False, False, True),
+                 "ref_base_cam": (steps // 4, True, True, True)}
     out = dict.fromkeys(runs, (0.0, 0.0))
     for _ in range(repeat):
-        for name, (n, camera, baseline) in runs.items():
+        for name, (n, camera, baseline, ref) in runs.items():
             world = make()
+            world.reference = ref
             world.caster = world.pymunk_caster if baseline else world.geometry.cast
             cpu, wall = control_steps(world, n, camera)
             out[name] = (max(out[name][0], cpu), max(out[name][1], wall))
@@ -128,6 +136,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--arena", default="efsm")
+    parser.add_argument("--reference", action="store_true",
+                        help="also time the numpy reference path (before the compiled kernels)")
     args = parser.parse_args()
     print(f"machine: {_bench.machine()}")
     arena = load_arena(args.arena)
@@ -137,7 +147,8 @@ def main() -> None:
     print(f"arena {arena.name!r}: {len(arena.walls)} walls, {len(arena.objects)} objects; "
           f"physics dt {make().physics_dt * 1000:.1f} ms; {args.steps} steps of 50 ms")
     print("steps per CPU second of this process:")
-    rates = headline(make, args.steps, args.repeat)
+    make().camera()  # compile (or load) the kernels before anything is timed
+    rates = headline(make, args.steps, args.repeat, args.reference)
     cam, no_cam, base_cam, base_no_cam = (rates[k][0] for k in ("cam", "no_cam", "base_cam",
                                                                  "base_no_cam"))
     wall_cam, wall_no_cam, wall_base = (rates[k][1] for k in ("cam", "no_cam", "base_cam"))
@@ -147,6 +158,12 @@ def main() -> None:
     print(f"  baseline,   camera off: {base_no_cam:8.0f} steps/s")
     print(f"  speed-up with camera  : {cam / base_cam:8.1f}x")
     print(f"  (wall clock: {wall_cam:.0f} / {wall_no_cam:.0f} / {wall_base:.0f} steps/s)")
+    before: dict[str, float] = {}
+    if args.reference:
+        before = {k: round(rates[f"ref_{k}"][0], 1) for k in ("cam", "no_cam", "base_cam")}
+        print(f"  numpy reference path (before the kernels): camera on {before['cam']:.0f}, "
+              f"off {before['no_cam']:.0f}, baseline {before['base_cam']:.0f} steps/s, "
+              f"speed-up {before['cam'] / before['base_cam']:.1f}x")
     rays_vec, rays_pm = rays_only(make())
     print(f"  rays only, all {len(make()._all_rays)} rays of a step: vectorised {rays_vec:.0f} us, "
           f"pymunk {rays_pm:.0f} us ({rays_pm / rays_vec:.1f}x)")
@@ -181,6 +198,7 @@ def main() -> None:
         "scaling_us_per_step": {k: {kk: round(vv, 1) for kk, vv in d.items()}
                                 for k, d in scaling.items()},
         "rays_only_us_by_items": crossover,
+        "reference_steps_per_s": before,
         "machine": _bench.machine(),
     }))
 

@@ -111,7 +111,53 @@ def colour_mask(frame: Frame, colour: str, threshold: ColourThreshold) -> npt.ND
 
 
 def extract_features(frame: Frame, config: FeatureConfig | None = None) -> CameraFeatures:
-    """Classify an H×W×3 uint8 RGB frame's pixels (`colour_mask`) into per-colour blobs."""
+    """Classify an H×W×3 uint8 RGB frame's pixels (`colour_mask`) into per-colour blobs, in
+    one compiled pass (`controller.pixels`) when every colour's rule is the integer one."""
+    check_frame(frame)
+    cfg = config or FeatureConfig()
+    rules = _integer_rules(cfg)
+    if rules is None:
+        return extract_features_reference(frame, cfg)
+    from controller.pixels import colour_sums  # numba loads on first use, not on import
+
+    sums = np.empty((3, 3), dtype=np.int64)
+    colour_sums(np.ascontiguousarray(frame), rules[0], rules[1], sums)
+    height, width = frame.shape[:2]
+    blobs: dict[str, ColourBlob] = {}
+    for colour, (count, sum_x, sum_y) in zip(COLOURS, sums.tolist(), strict=True):
+        if count == 0:
+            blobs[colour] = ColourBlob(0, 0.0, 0.0, 0.0)
+            continue
+        # as `_blob`: pixel centres mapped so the image spans exactly [-1, 1]
+        cx = (sum_x / count + 0.5) / width * 2.0 - 1.0
+        cy = (sum_y / count + 0.5) / height * 2.0 - 1.0
+        blobs[colour] = ColourBlob(count, count / (width * height), cx, cy)
+    return CameraFeatures(blobs, width, height)
+
+
+_RULES: dict[int, tuple[FeatureConfig, tuple[npt.NDArray[np.int64], ...] | None]] = {}
+
+
+def _integer_rules(cfg: FeatureConfig) -> tuple[npt.NDArray[np.int64], ...] | None:
+    """(min levels, margins) of red, green, blue for the compiled pass, None if a rule has a
+    ratio; remembered per config object (the loop passes the same one every step)."""
+    known = _RULES.get(id(cfg))
+    if known is not None and known[0] is cfg:
+        return known[1]
+    rules = [cfg.thresholds.get(colour, ColourThreshold()) for colour in COLOURS]
+    arrays = None if any(r.ratio > 0 for r in rules) else (
+        np.array([r.min_level for r in rules], dtype=np.int64),
+        np.array([r.margin for r in rules], dtype=np.int64))
+    if len(_RULES) > 64:  # configs made per call (e.g. the default) must not pile up
+        _RULES.clear()
+    _RULES[id(cfg)] = (cfg, arrays)
+    return arrays
+
+
+def extract_features_reference(frame: Frame, config: FeatureConfig | None = None
+                               ) -> CameraFeatures:
+    """`extract_features` by `colour_mask` in numpy: the reference the compiled pass is held
+    to, bit for bit, and the path of float32 ratio rules."""
     check_frame(frame)
     cfg = config or FeatureConfig()
     height, width = frame.shape[:2]

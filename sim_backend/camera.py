@@ -152,10 +152,11 @@ class CameraRenderer:
         if self.reference:
             return self.render_reference(hits.part(slice(first, first + self.width)), rng)
         offset = int(rng.integers(0, NOISE_BANK)) if self.noise is not None else 0
-        frame: Frame = kernels.draw_frame(
+        frame: Frame = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        kernels.draw_frame(
             hits.depth, hits.item_index, hits.wall_incidence, first, self.cos_col,
-            self._kernel_edges, self._object_top_edge, self.height, self._colours, SHADES,
-            self.noise if self.noise is not None else self._no_noise, offset)
+            self._kernel_edges, self._object_top_edge, self._colours, SHADES,
+            self.noise if self.noise is not None else self._no_noise, offset, frame)
         return frame
 
     def render_reference(self, hits: RayHits, rng: np.random.Generator) -> Frame:

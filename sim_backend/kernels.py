@@ -22,19 +22,21 @@ from numba import njit
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
+BoolArray = npt.NDArray[np.bool_]
 
 #: numpy's error model (x / 0 gives inf or NaN), compiled once and cached on disk
 jit = njit(cache=True, error_model="numpy", nogil=True)
 
 
 @jit
-def nearest(y: FloatArray, w1: int, o1: int, circle_r2: FloatArray
-             ) -> tuple[FloatArray, IntArray, FloatArray]:
-    """(depth, item index, wall incidence) as `Geometry.hits_reference` has them, from the
-    (M, R) products `y` (see it for the row layout)."""
+def nearest(y: FloatArray, w1: int, o1: int, circle_r2: FloatArray, depth: FloatArray,
+            index: IntArray, front: BoolArray, incidence: FloatArray) -> None:
+    """Fills depth (2, R), index (2, R), front and incidence (R) as `Geometry.hits_reference`
+    has them, from the (M, R) products `y` (see it for the row layout). The outputs are
+    passed in: a numba function returning arrays costs a microsecond more per array."""
     n = y.shape[1]
-    depth = np.full((2, n), np.inf)
-    index = np.zeros((2, n), dtype=np.intp)
+    depth[:] = np.inf
+    index[:] = 0
     # walls: t = nt / den, valid where t >= 0 and |ns' / den| <= ½ (NaN and ±inf fail)
     for k in range(w1):
         for r in range(n):
@@ -56,12 +58,11 @@ def nearest(y: FloatArray, w1: int, o1: int, circle_r2: FloatArray
                 if d < depth[1, r]:
                     depth[1, r] = d
                     index[1, r] = k
-    incidence = np.empty(n)
     for r in range(n):
         incidence[r] = abs(y[3 * w1 + index[0, r], r])
         index[0, r] -= 1  # the zero rows: −1, nothing hit
         index[1, r] -= 1
-    return depth, index, incidence
+        front[r] = depth[1, r] < depth[0, r]
 
 
 @jit
@@ -79,16 +80,16 @@ def _fill(frame: np.ndarray, c: int, start: int, stop: int, colours: np.ndarray,
 @jit
 def draw_frame(depth: FloatArray, index: IntArray, incidence: FloatArray, first: int,
                cos_col: FloatArray, edges: FloatArray, object_top_edge: FloatArray,
-               height: int, colours: np.ndarray, n_shades: int, noise: np.ndarray,
-               offset: int) -> np.ndarray:
-    """`CameraRenderer.render_reference` of one frame from the hits of rays first, first + 1,
-    … (one per column); noise from `noise[offset:]` unless `noise` is empty.
+               colours: np.ndarray, n_shades: int, noise: np.ndarray, offset: int,
+               frame: np.ndarray) -> None:
+    """Draws into `frame` (H, W, 3) what `CameraRenderer.render_reference` draws from the
+    hits of rays first, first + 1, … (one per column); noise from `noise[offset:]` unless
+    `noise` is empty.
 
     edges: the wall's top edge and the floor edge (times the focal length), then H/2 − ½.
     colours (k, 3): background, floor, the wall's `n_shades` shades, the objects' (index −1,
     no object: the last)."""
-    width = cos_col.shape[0]
-    frame = np.empty((height, width, 3), dtype=np.uint8)
+    height, width = frame.shape[0], frame.shape[1]
     rows = np.empty(4, dtype=np.intp)  # wall top, floor, object top, object bottom
     objects = 2 + n_shades
     for c in range(width):
@@ -109,40 +110,34 @@ def draw_frame(depth: FloatArray, index: IntArray, incidence: FloatArray, first:
     if noise.shape[0] > 0:  # wrapping uint8 addition: the palette leaves room for it
         flat = frame.reshape(-1)
         flat += noise[offset:offset + flat.shape[0]]
-    return frame
 
 
 @jit
-def readings(value: FloatArray, noise: FloatArray, sigma: float, top: float) -> IntArray:
-    """`World._noisy_reading_reference`: value (+ sigma · noise unless `noise` is empty),
-    clamped to 0..top, rounded half to even."""
-    out = np.empty(value.shape[0], dtype=np.int64)
+def readings(value: FloatArray, noise: FloatArray, sigma: float, top: float,
+             out: IntArray) -> None:
+    """`World._noisy_reading_reference` into `out`: value (+ sigma · noise unless `noise` is
+    empty), clamped to 0..top, rounded half to even."""
     for i in range(value.shape[0]):
         v = value[i] + sigma * noise[i] if noise.shape[0] > 0 else value[i]
         v = 0.0 if v < 0.0 else top if v > top else v
         out[i] = np.int64(np.rint(v))
-    return out
 
 
 @jit
-def ir_depths(depth: FloatArray, start: int, back: FloatArray, axial: FloatArray
-              ) -> FloatArray:
+def ir_depths(depth: FloatArray, start: int, back: FloatArray, axial: FloatArray,
+              out: FloatArray) -> None:
     """Axial depth from each IR sensor of what its rays (`start`…) hit first."""
-    out = np.empty(back.shape[0])
     for i in range(back.shape[0]):
         wall, obj = depth[0, start + i], depth[1, start + i]
         out[i] = ((wall if wall <= obj else obj) - back[i]) * axial[i]
-    return out
 
 
 @jit
-def red_inverse(depth: FloatArray, index: IntArray, start: int, n: int,
-                red_by_index: np.ndarray) -> FloatArray:
+def red_inverse(depth: FloatArray, index: IntArray, start: int, red_by_index: BoolArray,
+                out: FloatArray) -> None:
     """1 / distance for each colour ray (`start`…) whose nearest hit is a red object, else 0."""
-    out = np.empty(n)
-    for i in range(n):
+    for i in range(out.shape[0]):
         r = start + i
         red = red_by_index[index[1, r]] and depth[1, r] < depth[0, r]
         t = depth[1, r]
         out[i] = (1.0 if red else 0.0) / (t if t >= 1e-9 or t != t else 1e-9)
-    return out

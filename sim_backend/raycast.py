@@ -192,10 +192,11 @@ class Geometry:
         compiled kernel (`kernels.nearest`), or by `hits_reference` if `reference` is set."""
         if self.reference:
             return self.hits_reference(y, ar)
-        w1 = self.n_walls + 1
-        depth, index, incidence = kernels.nearest(y, w1, (y.shape[0] - 4 * w1) // 2,
-                                                  self._circle_r2_flat)
-        return RayHits(depth, index, depth[1] < depth[0], incidence)
+        w1, n = self.n_walls + 1, y.shape[1]
+        hits = RayHits(np.empty((2, n)), np.empty((2, n), dtype=np.intp),
+                       np.empty(n, dtype=bool), np.empty(n))
+        kernels.nearest(y, w1, (y.shape[0] - 4 * w1) // 2, self._circle_r2_flat, *hits)
+        return hits
 
     def hits_reference(self, y: FloatArray, ar: IntArray) -> RayHits:
         """`hits` in numpy: the reference the compiled kernel is held to, bit for bit.

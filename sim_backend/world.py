@@ -146,6 +146,7 @@ class World:
         # Each ray reports the depth of what it hits along the sensor's axis, so a flat wall
         # square to the sensor reads the table value whatever the fan's spread.
         self._ir_axial = np.tile(np.cos(np.radians(offsets)), 8)
+        self._ir_depth = np.empty(len(fan))
         self._ir_mean = np.kron(np.eye(8), np.full(m.ir.rays, 1.0 / m.ir.rays))  # (8, 8·rays)
         # One reflectivity for every wall and object (the common case) is folded into the
         # mean, sparing a step the per-ray lookup of what each ray hit.
@@ -179,6 +180,7 @@ class World:
         # per colour-range ray: is the object it would hit red (index −1, nothing: False)
         self._red_by_index = np.append(self.geometry.object_red, False)
         # the sum over each group of adjacent rays, times the formula's scale
+        self._red_inverse = np.empty(len(self.colour_fan))
         self._cr_groups = np.kron(np.eye(cr.groups), np.full(cr.rays // cr.groups, cr.scale))
         xmin, ymin, xmax, ymax = arena.bounds()
         self.pymunk_caster = PymunkCaster(lambda: self.space,
@@ -322,7 +324,8 @@ class World:
             t = hits.depth[:, part].min(0)
             d = (t - self._ir_back) * self._ir_axial  # < 0 reads as 0: the curve's left end
         else:
-            d = kernels.ir_depths(hits.depth, 0, self._ir_back, self._ir_axial)
+            d = self._ir_depth  # scratch: the curve's lookup copies it
+            kernels.ir_depths(hits.depth, 0, self._ir_back, self._ir_axial, d)
         if self._ir_mean_uniform is not None:
             uniform: FloatArray = self._ir_mean_uniform @ self.ir_curve(d)
             return uniform
@@ -352,7 +355,8 @@ class World:
             return self._noisy_reading_reference(value, sigma)
         noise = (cast(FloatArray, self.rng.standard_normal(value.shape[0])) if sigma > 0
                  else self._no_noise)
-        reading: npt.NDArray[np.int64] = kernels.readings(value, noise, sigma, float(READING_MAX))
+        reading = np.empty(value.shape[0], dtype=np.int64)
+        kernels.readings(value, noise, sigma, float(READING_MAX), reading)
         return reading
 
     def _noisy_reading_reference(self, value: FloatArray, sigma: float
@@ -372,8 +376,8 @@ class World:
             red = self._red_by_index[hits.object_index[part]] & hits.hits_object[part]
             inv = red / np.maximum(hits.object_t[part], 1e-9)  # a red hit is the nearest thing
         else:
-            inv = kernels.red_inverse(hits.depth, hits.item_index, part.start, len(
-                self.colour_fan), self._red_by_index)
+            inv = self._red_inverse  # scratch: the product below copies it
+            kernels.red_inverse(hits.depth, hits.item_index, part.start, self._red_by_index, inv)
         out: FloatArray = self._cr_groups @ inv
         return out
 
