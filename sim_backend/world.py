@@ -92,6 +92,10 @@ class World:
         max_travel = m.speed_to_mm_s(m.max_speed) * TICK_S
         self.substeps_per_tick = max(1, math.ceil(max_travel / (MAX_TRAVEL_FRACTION * radius)))
         self.physics_dt = TICK_S / self.substeps_per_tick
+        # the model's numbers `step` uses, looked up once (pydantic properties cost per call)
+        self._motion = (m.speed_unit_mm_s, m.wheel_base_mm, m.wheel_speed_noise)
+        self._half_base = m.wheel_base_mm / 2.0
+        self._per_mm = 1.0 / m.mm_per_pulse
 
         self.space = pymunk.Space()
         for w in arena.walls:
@@ -215,28 +219,24 @@ class World:
         n = int((self._pending + 1e-9) // self.physics_dt)
         if n == 0:
             return
-        self._pending = max(0.0, self._pending - n * self.physics_dt)
-        m = self.model
-        unit = m.speed_unit_mm_s
-        half_base = m.wheel_base_mm / 2.0
-        per_mm = 1.0 / m.mm_per_pulse
-        noise = m.wheel_speed_noise
+        dt_phys = self.physics_dt
+        self._pending = max(0.0, self._pending - n * dt_phys)
+        unit, base, noise = self._motion
         if noise > 0:
             # the same numbers as 1 + rng.uniform(-noise, noise, (n, 2)), without the array
             factors = [1.0 + (-noise + 2.0 * noise * u) for u in self.rng.random(2 * n).tolist()]
         else:
             factors = [1.0] * (2 * n)
-        dt_phys = self.physics_dt
-        base = m.wheel_base_mm
         tl, tr = self._target[0] * unit, self._target[1] * unit
-        x0, y0, a0 = self.pose
-        a = a0
         # Chipmunk directly: pymunk's property and `Space.step` wrappers cost more than the
         # physics of a step here. The wrappers' extra work (deferred adds and removes, post-step
         # callbacks) is never needed: nothing changes the space while it steps.
         c_space, c_body, c_control = self._c_space, self._c_body, self._c_control
         set_velocity, set_spin = chipmunk.cpBodySetVelocity, chipmunk.cpBodySetAngularVelocity
         space_step, get_angle = chipmunk.cpSpaceStep, chipmunk.cpBodyGetAngle
+        start = chipmunk.cpBodyGetPosition(c_body)
+        x0, y0 = start.x, start.y
+        a0 = a = get_angle(c_body)
         for i in range(0, 2 * n, 2):
             vl, vr = tl * factors[i], tr * factors[i + 1]
             v = 0.5 * (vl + vr)
@@ -246,13 +246,13 @@ class World:
             a = get_angle(c_body)
         # What each wheel rolled, from the body's actual motion over the call: the chord of an
         # arc points along the mean heading, so this is exact for steady wheel speeds.
-        x1, y1, _ = self.pose
+        end = chipmunk.cpBodyGetPosition(c_body)
         mid = 0.5 * (a0 + a)
-        forward = (x1 - x0) * math.cos(mid) + (y1 - y0) * math.sin(mid)
-        turn = (a - a0) * half_base
+        forward = (end.x - x0) * math.cos(mid) + (end.y - y0) * math.sin(mid)
+        turn = (a - a0) * self._half_base
         start_l, start_r = self._encoder
-        enc_l = start_l + (forward - turn) * per_mm
-        enc_r = start_r + (forward + turn) * per_mm
+        enc_l = start_l + (forward - turn) * self._per_mm
+        enc_r = start_r + (forward + turn) * self._per_mm
         self._hits = None
         self._encoder = [enc_l, enc_r]
         ticks = n * dt_phys / TICK_S
