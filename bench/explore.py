@@ -8,8 +8,8 @@ CPU second of this process. `sim_steps_per_s`: `bench/sim.py`'s lock-step loop (
 and the camera read each step) on the same arena and seed. Their ratio says what the
 controller costs: 0.5 means it takes as long per step as the simulator. Both are the best of
 `--repeat` runs, taking turns; CPU time, as the machine is shared (the JSON also carries the
-wall-clock rates). With `--profile N` the N functions with the most own time in one
-exploration are printed first.
+wall-clock rates). With `--profile N` the N functions with the most own time, then the most
+cumulative time, in one exploration under cProfile are printed first.
 
     .venv/bin/python bench/explore.py [--bps 40] [--repeat 3] [--seed 0] [--profile 25]
 
@@ -99,7 +99,8 @@ def main() -> None:
         prof.enable()
         exploration(args.seed, args.bps)
         prof.disable()
-        pstats.Stats(prof).sort_stats("tottime").print_stats(args.profile)
+        for key in ("tottime", "cumulative"):
+            pstats.Stats(prof).sort_stats(key).print_stats(args.profile)
     control = wall_control = sim = wall_sim = 0.0
     steps = 0
     for _ in range(args.repeat):
