@@ -57,6 +57,9 @@ MAX_TRAVEL_FRACTION = 0.3  # of the body radius per physics step, at max speed
 CONTACT_FRICTION = 0.0  # a robot touching a wall can still turn in place (the RL room needs it)
 ROBOT_COLLISION_TYPE = 1
 _INT32 = 2**32
+# looked up once at import, not at every step (each cffi attribute lookup is a dict search)
+_CHIPMUNK_STEP = (chipmunk.cpBodySetVelocity, chipmunk.cpBodySetAngularVelocity,
+                  chipmunk.cpSpaceStep, chipmunk.cpBodyGetAngle)
 
 
 def _wrap_int32(value: float) -> int:
@@ -232,8 +235,7 @@ class World:
         # physics of a step here. The wrappers' extra work (deferred adds and removes, post-step
         # callbacks) is never needed: nothing changes the space while it steps.
         c_space, c_body, c_control = self._c_space, self._c_body, self._c_control
-        set_velocity, set_spin = chipmunk.cpBodySetVelocity, chipmunk.cpBodySetAngularVelocity
-        space_step, get_angle = chipmunk.cpSpaceStep, chipmunk.cpBodyGetAngle
+        set_velocity, set_spin, space_step, get_angle = _CHIPMUNK_STEP
         start = chipmunk.cpBodyGetPosition(c_body)
         x0, y0 = start.x, start.y
         a0 = a = get_angle(c_body)
