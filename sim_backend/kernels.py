@@ -141,3 +141,25 @@ def red_inverse(depth: FloatArray, index: IntArray, start: int, red_by_index: Bo
         red = red_by_index[index[1, r]] and depth[1, r] < depth[0, r]
         t = depth[1, r]
         out[i] = (1.0 if red else 0.0) / (t if t >= 1e-9 or t != t else 1e-9)
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Load (or compile) every kernel once per process, on arrays of the types the World
+    passes: the first call costs about half a second (numba starts up), which must not fall
+    into a real-time control loop's first step (the emulator builds its World first)."""
+    global _warm
+    if _warm:
+        return
+    y = np.zeros((8, 1))
+    depth, index = np.full((2, 1), np.inf), np.zeros((2, 1), dtype=np.intp)
+    nearest(y, 1, 2, np.full(2, -1.0), depth, index, np.zeros(1, dtype=bool), np.zeros(1))
+    draw_frame(depth, index, np.zeros(1), 0, np.ones(1), np.array([-1.0, 1.0, 0.5]),
+               np.zeros(1), np.zeros((3, 3), dtype=np.uint8), 1, np.zeros(3, dtype=np.uint8),
+               0, np.empty((1, 1, 3), dtype=np.uint8))
+    readings(np.zeros(1), np.zeros(1), 1.0, 1.0, np.empty(1, dtype=np.int64))
+    ir_depths(depth, 0, np.zeros(1), np.ones(1), np.empty(1))
+    red_inverse(depth, index, 0, np.zeros(1, dtype=bool), np.empty(1))
+    _warm = True

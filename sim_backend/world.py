@@ -89,6 +89,7 @@ class World:
             # The arena checked its start for its own preset; another robot may not fit there.
             check_start(arena, model.body_radius_mm, f"arena with robot {model.name!r}")
         self.rng = np.random.default_rng(seed)
+        kernels.warm_up()
         self.geometry = Geometry(arena)
         m = self.model
         radius = m.body_radius_mm
