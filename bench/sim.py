@@ -12,9 +12,12 @@ Rates are per CPU second of this process (`time.process_time`), the best of `--r
 the machine is shared, and CPU time is what "on one core" means there; the JSON also carries
 the wall-clock rates. The four headline runs take turns within each repeat, so that the
 vectorised rates and the baseline they are compared with see the same machine load.
+With `--reference`, the vectorised runs (and the camera-on baseline) are also timed on the
+numpy reference path (`World.reference`: the code before the compiled kernels of
+`sim_backend.kernels`), taking turns with the others: before and after in the same run.
 The last line is one JSON object.
 
-    .venv/bin/python bench/sim.py [--steps 2000] [--repeat 3]
+    .venv/bin/python bench/sim.py [--steps 2000] [--repeat 3] [--reference]
 """
 
 from __future__ import annotations

@@ -60,7 +60,9 @@ def _column_tables(width: int, height: int) -> tuple[npt.NDArray[np.uint16], ...
 
 
 class CameraRenderer:
-    """Renders frames from the hits of its column rays (`fan`), cast by the World.
+    """Renders frames from the hits of its column rays (`fan`), cast by the World: by a
+    compiled kernel (`kernels.draw_frame`, run by run down each column), or, with
+    `reference`, by the numpy rendering below, which the kernel is held to bit for bit.
 
     Each column is a run of background, wall and floor rows with perhaps an object's rows on
     top, so a frame is the column label patterns looked up by where each run starts

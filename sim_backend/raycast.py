@@ -11,7 +11,8 @@ miss distance of the circle tests, the wall's incidence cosine) is bilinear in a
 row (dx, dy, ox, oy, 1, ox·dy − oy·dx, ox·dx + oy·dy) and a per-item column. For rays fixed to
 the robot (`FanCaster`) the feature rows are constant in the body frame and the item columns are
 linear in the pose terms (1, cos θ, sin θ, …), so one step's cast starts with two small matrix
-products, then about twenty element-wise operations.
+products, then about twenty element-wise operations: in numpy (`Geometry.hits_reference`), or
+in one compiled loop that does the same operations (`kernels.nearest`, the default).
 """
 
 from __future__ import annotations

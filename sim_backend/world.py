@@ -15,8 +15,11 @@ callbacks: `collisions` counts onsets (free → touching), `in_contact` says tou
 Sensors cast every ray of a step (IR fans, colour range, camera columns) in one vectorised batch
 (`sim_backend.raycast.FanCaster`: body-frame rays, precomputed), the first time any sensor is
 read after the robot moved; arenas of more than `VECTOR_LIMIT` segments + objects use pymunk's
-spatial index instead. Per-step costs are kept to few numpy calls (bench/sim.py), and the
-physics sub-steps call chipmunk directly (pymunk's Python wrappers cost more than the physics).
+spatial index instead. The element-wise work of a step (nearest hits, IR depths, readings,
+colour range, camera pixels) runs in compiled kernels (`sim_backend.kernels`), the same numbers
+bit for bit as the numpy code kept beside them (`reference = True`); the matrix products stay
+in numpy. The physics sub-steps call chipmunk directly (pymunk's Python wrappers cost more than
+the physics).
 Every random number comes from one `numpy.random.Generator(seed)`; `snapshot()` captures it with
 the pymunk space, so `restore()` replays the same future bit for bit.
 """
