@@ -1,10 +1,11 @@
-"""Compiled (numba) kernels for the per-step element-wise work: the nearest hit of every ray and
-the camera's pixels.
+"""Compiled (numba) kernels for the per-step element-wise work: the nearest hit of every ray,
+the camera's pixels, the IR depths, the noisy readings and the colour range.
 
-Why compiled: the numpy versions (`Geometry.hits_reference`, `CameraRenderer.render_reference`,
-kept as the reference the tests compare with) are some twenty whole-array calls each, and at a
-step's sizes each call costs about a microsecond whatever its length, plus the temporaries. One
-loop over the same numbers does the work of all of them.
+Why compiled: the numpy versions (`Geometry.hits_reference`, `CameraRenderer.render_reference`
+and the `World` code under `if self.reference`, kept as the reference the tests compare with)
+are up to twenty whole-array calls each, and at a step's sizes each call costs about a
+microsecond whatever its length, plus the temporaries. One loop over the same numbers does the
+work of all of them.
 
 Why bit for bit: the kernels do exactly the reference's IEEE operations on the same inputs, in
 the same order, with numpy's error model (x / 0 is ±inf or NaN, no exception) and without
