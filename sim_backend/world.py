@@ -15,8 +15,11 @@ callbacks: `collisions` counts onsets (free → touching), `in_contact` says tou
 Sensors cast every ray of a step (IR fans, colour range, camera columns) in one vectorised batch
 (`sim_backend.raycast.FanCaster`: body-frame rays, precomputed), the first time any sensor is
 read after the robot moved; arenas of more than `VECTOR_LIMIT` segments + objects use pymunk's
-spatial index instead. Per-step costs are kept to few numpy calls (bench/sim.py), and the
-physics sub-steps call chipmunk directly (pymunk's Python wrappers cost more than the physics).
+spatial index instead. The element-wise work of a step (nearest hits, IR depths, readings,
+colour range, camera pixels) runs in compiled kernels (`sim_backend.kernels`), the same numbers
+bit for bit as the numpy code kept beside them (`reference = True`); the matrix products stay
+in numpy. The physics sub-steps call chipmunk directly (pymunk's Python wrappers cost more than
+the physics).
 Every random number comes from one `numpy.random.Generator(seed)`; `snapshot()` captures it with
 the pymunk space, so `restore()` replays the same future bit for bit.
 """
@@ -27,7 +30,7 @@ import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -35,6 +38,7 @@ import pymunk
 from pymunk._chipmunk import lib as chipmunk
 
 from protocol.robot_model import RobotModel, load_robot_model
+from sim_backend import kernels
 from sim_backend.arena import Arena, check_start
 from sim_backend.camera import CameraRenderer, Frame
 from sim_backend.raycast import FanCaster, FloatArray, Geometry, RayHits
@@ -56,6 +60,9 @@ MAX_TRAVEL_FRACTION = 0.3  # of the body radius per physics step, at max speed
 CONTACT_FRICTION = 0.0  # a robot touching a wall can still turn in place (the RL room needs it)
 ROBOT_COLLISION_TYPE = 1
 _INT32 = 2**32
+# looked up once at import, not at every step (each cffi attribute lookup is a dict search)
+_CHIPMUNK_STEP = (chipmunk.cpBodySetVelocity, chipmunk.cpBodySetAngularVelocity,
+                  chipmunk.cpSpaceStep, chipmunk.cpBodyGetAngle)
 
 
 def _wrap_int32(value: float) -> int:
@@ -85,12 +92,17 @@ class World:
             # The arena checked its start for its own preset; another robot may not fit there.
             check_start(arena, model.body_radius_mm, f"arena with robot {model.name!r}")
         self.rng = np.random.default_rng(seed)
+        kernels.warm_up()
         self.geometry = Geometry(arena)
         m = self.model
         radius = m.body_radius_mm
         max_travel = m.speed_to_mm_s(m.max_speed) * TICK_S
         self.substeps_per_tick = max(1, math.ceil(max_travel / (MAX_TRAVEL_FRACTION * radius)))
         self.physics_dt = TICK_S / self.substeps_per_tick
+        # the model's numbers `step` uses, looked up once (pydantic properties cost per call)
+        self._motion = (m.speed_unit_mm_s, m.wheel_base_mm, m.wheel_speed_noise)
+        self._half_base = m.wheel_base_mm / 2.0
+        self._per_mm = 1.0 / m.mm_per_pulse
 
         self.space = pymunk.Space()
         for w in arena.walls:
@@ -145,6 +157,7 @@ class World:
         # Each ray reports the depth of what it hits along the sensor's axis, so a flat wall
         # square to the sensor reads the table value whatever the fan's spread.
         self._ir_axial = np.tile(np.cos(np.radians(offsets)), 8)
+        self._ir_depth = np.empty(len(fan))
         self._ir_mean = np.kron(np.eye(8), np.full(m.ir.rays, 1.0 / m.ir.rays))  # (8, 8·rays)
         # One reflectivity for every wall and object (the common case) is folded into the
         # mean, sparing a step the per-ray lookup of what each ray hit.
@@ -153,6 +166,7 @@ class World:
                                  and np.all(surfaces == surfaces[0]) else None)
         self._dark = np.full(8, float(m.ambient.dark))
         self._reading_range = np.array([0.0, float(READING_MAX)])
+        self._no_noise = np.zeros(0)
         self._sensor_x = np.array([p[0] for p in poses])
         self._sensor_y = np.array([p[1] for p in poses])
         self._sensor_facing = np.radians([p[2] for p in poses])
@@ -177,6 +191,7 @@ class World:
         # per colour-range ray: is the object it would hit red (index −1, nothing: False)
         self._red_by_index = np.append(self.geometry.object_red, False)
         # the sum over each group of adjacent rays, times the formula's scale
+        self._red_inverse = np.empty(len(self.colour_fan))
         self._cr_groups = np.kron(np.eye(cr.groups), np.full(cr.rays // cr.groups, cr.scale))
         xmin, ymin, xmax, ymax = arena.bounds()
         self.pymunk_caster = PymunkCaster(lambda: self.space,
@@ -188,6 +203,16 @@ class World:
         #: index for very large arenas (bench/sim.py forces either to compare them)
         self.caster: Callable[[FloatArray, FloatArray, FloatArray, FloatArray], RayHits] = (
             self.geometry.cast if n_items <= VECTOR_LIMIT else self.pymunk_caster)
+
+    @property
+    def reference(self) -> bool:
+        """Cast and draw with the numpy reference implementations instead of the compiled
+        kernels (`sim_backend.kernels`); the same numbers bit for bit, only slower."""
+        return self.geometry.reference
+
+    @reference.setter
+    def reference(self, value: bool) -> None:
+        self.geometry.reference = self.renderer.reference = value
 
     # --- motion ---------------------------------------------------------------------------
     def set_wheel_speeds(self, left: float, right: float) -> None:
@@ -201,28 +226,23 @@ class World:
         n = int((self._pending + 1e-9) // self.physics_dt)
         if n == 0:
             return
-        self._pending = max(0.0, self._pending - n * self.physics_dt)
-        m = self.model
-        unit = m.speed_unit_mm_s
-        half_base = m.wheel_base_mm / 2.0
-        per_mm = 1.0 / m.mm_per_pulse
-        noise = m.wheel_speed_noise
+        dt_phys = self.physics_dt
+        self._pending = max(0.0, self._pending - n * dt_phys)
+        unit, base, noise = self._motion
         if noise > 0:
             # the same numbers as 1 + rng.uniform(-noise, noise, (n, 2)), without the array
             factors = [1.0 + (-noise + 2.0 * noise * u) for u in self.rng.random(2 * n).tolist()]
         else:
             factors = [1.0] * (2 * n)
-        dt_phys = self.physics_dt
-        base = m.wheel_base_mm
         tl, tr = self._target[0] * unit, self._target[1] * unit
-        x0, y0, a0 = self.pose
-        a = a0
         # Chipmunk directly: pymunk's property and `Space.step` wrappers cost more than the
         # physics of a step here. The wrappers' extra work (deferred adds and removes, post-step
         # callbacks) is never needed: nothing changes the space while it steps.
         c_space, c_body, c_control = self._c_space, self._c_body, self._c_control
-        set_velocity, set_spin = chipmunk.cpBodySetVelocity, chipmunk.cpBodySetAngularVelocity
-        space_step, get_angle = chipmunk.cpSpaceStep, chipmunk.cpBodyGetAngle
+        set_velocity, set_spin, space_step, get_angle = _CHIPMUNK_STEP
+        start = chipmunk.cpBodyGetPosition(c_body)
+        x0, y0 = start.x, start.y
+        a0 = a = get_angle(c_body)
         for i in range(0, 2 * n, 2):
             vl, vr = tl * factors[i], tr * factors[i + 1]
             v = 0.5 * (vl + vr)
@@ -232,13 +252,13 @@ class World:
             a = get_angle(c_body)
         # What each wheel rolled, from the body's actual motion over the call: the chord of an
         # arc points along the mean heading, so this is exact for steady wheel speeds.
-        x1, y1, _ = self.pose
+        end = chipmunk.cpBodyGetPosition(c_body)
         mid = 0.5 * (a0 + a)
-        forward = (x1 - x0) * math.cos(mid) + (y1 - y0) * math.sin(mid)
-        turn = (a - a0) * half_base
+        forward = (end.x - x0) * math.cos(mid) + (end.y - y0) * math.sin(mid)
+        turn = (a - a0) * self._half_base
         start_l, start_r = self._encoder
-        enc_l = start_l + (forward - turn) * per_mm
-        enc_r = start_r + (forward + turn) * per_mm
+        enc_l = start_l + (forward - turn) * self._per_mm
+        enc_r = start_r + (forward + turn) * self._per_mm
         self._hits = None
         self._encoder = [enc_l, enc_r]
         ticks = n * dt_phys / TICK_S
@@ -306,8 +326,12 @@ class World:
     def ir_noise_free(self) -> FloatArray:
         """The 8 proximity readings before noise and rounding (for calibration and tests)."""
         hits, part = self._cast(), self._ir_part
-        t = hits.depth[:, part].min(0)
-        d = (t - self._ir_back) * self._ir_axial  # < 0 reads as 0: the curve's left end
+        if self.reference:
+            t = hits.depth[:, part].min(0)
+            d = (t - self._ir_back) * self._ir_axial  # < 0 reads as 0: the curve's left end
+        else:
+            d = self._ir_depth  # scratch: the curve's lookup copies it
+            kernels.ir_depths(hits.depth, 0, self._ir_back, self._ir_axial, d)
         if self._ir_mean_uniform is not None:
             uniform: FloatArray = self._ir_mean_uniform @ self.ir_curve(d)
             return uniform
@@ -333,6 +357,16 @@ class World:
         return self._noisy_reading(value, self.model.ambient.noise_sigma)
 
     def _noisy_reading(self, value: FloatArray, sigma: float) -> npt.NDArray[np.int64]:
+        if self.reference:
+            return self._noisy_reading_reference(value, sigma)
+        noise = (cast(FloatArray, self.rng.standard_normal(value.shape[0])) if sigma > 0
+                 else self._no_noise)
+        reading = np.empty(value.shape[0], dtype=np.int64)
+        kernels.readings(value, noise, sigma, float(READING_MAX), reading)
+        return reading
+
+    def _noisy_reading_reference(self, value: FloatArray, sigma: float
+                                 ) -> npt.NDArray[np.int64]:
         if sigma > 0:
             value = value + sigma * self.rng.standard_normal(value.shape[0])
         # interp through (0, 0) and (max, max) clamps to 0..max exactly (x ↦ 1.0 · x in
@@ -344,13 +378,17 @@ class World:
     def colour_range(self) -> FloatArray:
         """`colour_range_values` of the colour rays, with the per-arena lookups precomputed."""
         hits, part = self._cast(), self._colour_part
-        red = self._red_by_index[hits.object_index[part]] & hits.hits_object[part]
-        inv = red / np.maximum(hits.object_t[part], 1e-9)  # a red hit is the nearest thing
+        if self.reference:
+            red = self._red_by_index[hits.object_index[part]] & hits.hits_object[part]
+            inv = red / np.maximum(hits.object_t[part], 1e-9)  # a red hit is the nearest thing
+        else:
+            inv = self._red_inverse  # scratch: the product below copies it
+            kernels.red_inverse(hits.depth, hits.item_index, part.start, self._red_by_index, inv)
         out: FloatArray = self._cr_groups @ inv
         return out
 
     def camera(self) -> Frame:
-        return self.renderer.render(self._cast().part(self._camera_part), self.rng)
+        return self.renderer.render(self._cast(), self.rng, self._camera_part.start or 0)
 
     # --- state ----------------------------------------------------------------------------
     def snapshot(self) -> WorldState:
