@@ -18,6 +18,10 @@ from controller.progress import progress_bar
 from controller.rl.config import RLConfig
 from protocol.files import check_output_path
 
+REGIME_HELP = ("default: the project's methods; chapter: the chapter's (cs from the 24 colour "
+               "range rays, unscaled inputs, act_A = Σcs, plain greedy, no mirrored steps; "
+               "simulation only); --set overrides on top")
+
 rl_app = typer.Typer(help="Learned reactive behaviour: modular RBF Q-learning with ABA-F.",
                      no_args_is_help=True)
 app.add_typer(rl_app, name="rl")
@@ -33,17 +37,20 @@ def train_cmd(
     settings: Annotated[list[str] | None, typer.Option("--set", help="Override a parameter of "
                         "controller.rl.config.RLConfig, KEY=VALUE (JSON value); repeatable.")
                         ] = None,
+    regime: Annotated[str, typer.Option(help=REGIME_HELP)] = "default",
 ) -> None:
-    """Explore with random actions in simulation; save the two modules' networks."""
+    """Explore with random actions in simulation; save the two modules' networks.
+    --regime chapter: the chapter's method (`RLConfig.chapter()`); the model file records it."""
     from controller.experiments.rl import parse_settings, rl_train
 
-    config = parse_settings(settings or [], eta)
+    config = parse_settings(settings or [], eta, regime)
     bar, task = progress_bar("exploring", total=steps)
     with bar:
         trained = run_async(rl_train(out, arena, steps, seed, config,
                                      progress=lambda i: bar.update(task, completed=i)))
     result = trained.result
-    typer.echo(f"trained {steps} steps in {result.seconds:.1f} s: module C "
+    typer.echo(f"trained {steps} steps ({config.regime} regime) in {result.seconds:.1f} s: "
+               "module C "
                f"{result.policy.net_c.size} Gaussians, module A {result.policy.net_a.size}; "
                f"wrote {out}")
 

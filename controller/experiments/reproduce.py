@@ -8,10 +8,12 @@ EFSM (the `chapter` arena), in both regimes of `controller.experiments.chapter`:
 Each trained network is scored with the chapter's measures (`efsm.chapter_measures`) on its
 training run and on a held-out run of another seed, predicts all 32 programs from the start,
 plans from the start to "green reached" and executes the plan.
-RL (E1, E2): the project's default learner only (no RL chapter mode exists yet), so those
-rows are "not comparable" by construction.
+RL (E1, E2), in both regimes of `RLConfig.for_regime`: chapter mode (`RLConfig.chapter()`:
+cs from the simulator's 24 colour range rays, unscaled inputs, act_A = Σcs, plain greedy, no
+mirrored transitions) and the project's default; each trains on the arena's start pose and is
+compared with random actions and Braitenberg from the same start poses.
 
-The two EFSM modes and the RL part run in up to `Budget.workers` processes (the machine has
+The two EFSM modes and the two RL modes run in up to `Budget.workers` processes (the machine has
 2 cores); each announces its stages on stderr. Writes DIR/reproduce.json and DIR/index.md.
 """
 
@@ -169,8 +171,9 @@ async def efsm_mode(regime: str, seed: int, budget: Budget, folder: Path) -> dic
     }
 
 
-async def rl_mode(arena_name: str, seed: int, budget: Budget, folder: Path) -> dict[str, Any]:
-    """The project's default RL learner in `arena_name`: train, compare learned / random /
+async def rl_mode(arena_name: str, seed: int, budget: Budget, folder: Path,
+                  regime: str = "default") -> dict[str, Any]:
+    """The RL learner of `regime` in `arena_name`: train, compare learned / random /
     Braitenberg, the Q facts of the chapter's Figs. 3–5 and the figures."""
     from controller.behaviours import Braitenberg
     from controller.experiments.rl import sim_session
@@ -180,14 +183,14 @@ async def rl_mode(arena_name: str, seed: int, budget: Budget, folder: Path) -> d
     from controller.rl.train import train
     from sim_backend.arena import load_arena
 
-    say = _say(f"rl {arena_name}")
+    say = _say(f"rl {regime} {arena_name}")
     t0 = time.perf_counter()
     say(f"training ({budget.rl_steps} random exploration steps)")
     arena = load_arena(arena_name)
     robot, camera, _ = sim_session(arena, seed, random_start=False)
     async with robot, camera:
         result = await train(robot, camera, budget.rl_steps, np.random.default_rng(seed),
-                             RLConfig())
+                             RLConfig.for_regime(regime))
     say(f"evaluating ({budget.rl_seeds} start poses × {budget.rl_eval_steps} steps)")
     comparison = await compare(result.policy, lambda s: sim_session(arena, s),
                                list(range(budget.rl_seeds)), budget.rl_eval_steps,
@@ -206,7 +209,7 @@ async def rl_mode(arena_name: str, seed: int, budget: Budget, folder: Path) -> d
     say(f"done in {time.perf_counter() - t0:.0f} s")
     policies: dict[str, dict[str, Any]] = dict(comparison.report["policies"])  # type: ignore[call-overload]
     return {
-        "arena": arena_name, "seconds": round(time.perf_counter() - t0, 1),
+        "arena": arena_name, "regime": regime, "seconds": round(time.perf_counter() - t0, 1),
         "policies": {name: {k: v["mean"] for k, v in m.items() if isinstance(v, dict)}
                      for name, m in policies.items()},
         "q": {"turn_min": float(q_c[:, [0, 2]].min()),
@@ -221,10 +224,10 @@ def _efsm_job(regime: str, seed: int, budget: Budget, folder: str) -> dict[str, 
     return asyncio.run(efsm_mode(regime, seed, budget, Path(folder)))
 
 
-def _rl_job(arenas: tuple[str, ...], seed: int, budget: Budget, folder: str
+def _rl_job(regime: str, arenas: tuple[str, ...], seed: int, budget: Budget, folder: str
             ) -> dict[str, Any]:
     async def both() -> dict[str, Any]:
-        return {a: await rl_mode(a, seed, budget, Path(folder)) for a in arenas}
+        return {a: await rl_mode(a, seed, budget, Path(folder), regime) for a in arenas}
     return asyncio.run(both())
 
 
@@ -237,7 +240,7 @@ def reproduce(out: Path, budget: Budget = FULL, seed: int = 0,
     check_output_path(out / "reproduce.json")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    on_stage(f"EFSM in both modes and RL in E1/E2, {budget.workers} worker process(es)")
+    on_stage(f"EFSM and RL (E1/E2) in both modes, {budget.workers} worker process(es)")
     # spawn: a forked child of a process with threads (torch's, a test runner's) can inherit a
     # held lock and wait on it for ever
     context = multiprocessing.get_context("spawn")
@@ -247,15 +250,18 @@ def reproduce(out: Path, budget: Budget = FULL, seed: int = 0,
         jobs: dict[Future[dict[str, Any]], str] = {
             pool.submit(_efsm_job, regime, seed, budget, str(out / regime)): regime
             for regime in ("chapter", "default")}
-        jobs[pool.submit(_rl_job, ("e2", "e1"), seed, budget, str(out / "rl"))] = "rl"
+        for regime in ("chapter", "default"):  # default figures stay in rl/<arena>
+            folder = out / "rl" / ("chapter" if regime == "chapter" else "")
+            jobs[pool.submit(_rl_job, regime, ("e2", "e1"), seed, budget, str(folder))] = \
+                f"rl {regime}"
         task = bar.add_task("reproduce", total=len(jobs), last="")
         done: dict[str, dict[str, Any]] = {}
         for job in as_completed(jobs):
             done[jobs[job]] = job.result()
             bar.update(task, advance=1, last=f"{jobs[job]} done")
     efsm = {regime: done[regime] for regime in ("chapter", "default")}
-    rl = done["rl"]
-    rows = efsm_rows(efsm["chapter"], efsm["default"]) + rl_rows(rl)
+    rl = {regime: done[f"rl {regime}"] for regime in ("chapter", "default")}
+    rows = efsm_rows(efsm["chapter"], efsm["default"]) + rl_rows(rl["default"], rl["chapter"])
     seconds = round(time.perf_counter() - t0, 1)
     report = {"rows": rows, "efsm": efsm, "rl": rl, "seconds": seconds,
               "budget": asdict(budget), "seed": seed}

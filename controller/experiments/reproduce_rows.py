@@ -3,8 +3,9 @@ verdict by a stated rule; and the Markdown page that shows them with the figures
 
 A verdict compares the chapter with our chapter mode where there is one (it is the like-for-
 like run) and with our default otherwise. "better" is only used where one direction is
-plainly better (a lower prediction error, a shorter executed path); the RL rows have no
-chapter mode yet, so they are "not comparable".
+plainly better (a lower prediction error, a shorter executed path). The RL rows judge the
+chapter mode (`RLConfig.chapter()`) against the chapter's qualitative claims; without a
+chapter-mode run they are "not comparable".
 """
 
 from __future__ import annotations
@@ -111,41 +112,91 @@ def efsm_rows(chap: dict[str, Any], default: dict[str, Any]) -> list[Row]:
     return rows
 
 
-def rl_rows(rl: dict[str, Any]) -> list[Row]:
+RL_RULES = {
+    "turn": "match: Q_C of both turns ≥ 0.09 on every step and their median within 0.1 ± 0.05 "
+            "(the turn cost is 0.1)",
+    "forward": "match: mean Q_C(s, forward) higher near obstacles (proximity ≥ 0.5) than in "
+               "open space; not comparable when one of the two never occurs",
+    "qa": "match: Q_A within [−1.4, 0.2] on every step (the chapter's −0.5 to −0.7, twice "
+          "over, and the turn cost above 0); else worse",
+    "arena": "match: the learned policy's robot-sensed contacts /1000 at most half of random "
+             "exploration's, more time near red than random, and ≥ 1 red object visited; "
+             "else worse",
+}
+
+
+def _turn(q: dict[str, Any]) -> str:
+    return "match" if q["turn_min"] >= 0.09 and abs(q["turn_median"] - 0.1) <= 0.05 else "worse"
+
+
+def _forward(q: dict[str, Any]) -> str:
+    near, open_ = q.get("forward_near"), q.get("forward_open")
+    if near is None or open_ is None:
+        return "not comparable"
+    return "match" if near > open_ else "worse"
+
+
+def _qa(q: dict[str, Any]) -> str:
+    return "match" if q["qa_min"] >= -1.4 and q["qa_max"] <= 0.2 else "worse"
+
+
+def _arena(pol: dict[str, Any]) -> str:
+    learned, rand = pol.get("learned", {}), pol.get("random", {})
+    hits, hits_random = learned.get("collisions_per_1000"), rand.get("collisions_per_1000")
+    near, near_random = learned.get("near_red_fraction"), rand.get("near_red_fraction")
+    if None in (hits, hits_random, near, near_random):
+        return "worse"
+    ok = hits <= 0.5 * hits_random and near > near_random and \
+        (learned.get("distinct_objects") or 0) >= 1
+    return "match" if ok else "worse"
+
+
+def rl_rows(rl: dict[str, Any], chapter: dict[str, Any] | None = None) -> list[Row]:
+    """The RL rows: `rl` the default learner's results per arena, `chapter` the chapter
+    mode's (`RLConfig.chapter()`); verdicts on the chapter mode, "not comparable" without it."""
     rows: list[Row] = []
-    rule = "no RL chapter mode yet: our default learner's numbers, not the chapter's method"
-    e2 = rl.get("e2")
-    if e2 is not None:
-        q = e2["q"]
-        rows.append(_row(
-            "rl.fig3_turn", "Fig. 3: Q_C of the two turn actions (200 test steps, E2)",
-            "at least 0.1, mostly about 0.1",
-            None, f"min {q['turn_min']:.3f}, median {q['turn_median']:.3f}", "not comparable",
-            rule))
-        rows.append(_row(
-            "rl.fig3_forward", "Fig. 3: Q_C(s, forward) in open space vs near obstacles",
-            "lower in open space, high near obstacles", None,
-            f"open {_num(q['forward_open'])}, near (proximity ≥ 0.5) "
-            f"{_num(q['forward_near'])}", "not comparable", rule))
-        rows.append(_row(
-            "rl.fig4_qa", "Fig. 4: range of Q_A over 200 test steps (E2)",
-            "axis reads −0.5 to −0.7", None,
-            f"{q['qa_min']:.2f} to {q['qa_max']:.2f}", "not comparable", rule))
+    chapter = chapter or {}
+
+    def add(id_: str, what: str, claim: str, key: str, arena: str,
+            text: Any, verdict: Any) -> None:
+        ours = chapter.get(arena)
+        rows.append(_row(id_, what, claim, None if ours is None else text(ours),
+                         text(rl[arena]), "not comparable" if ours is None else verdict(ours),
+                         RL_RULES[key] if ours is not None else
+                         "no chapter-mode run: our default learner's numbers only"))
+
+    if "e2" in rl:
+        add("rl.fig3_turn", "Fig. 3: Q_C of the two turn actions (200 test steps, E2)",
+            "at least 0.1, mostly about 0.1", "turn", "e2",
+            lambda m: f"min {m['q']['turn_min']:.3f}, median {m['q']['turn_median']:.3f}",
+            lambda m: _turn(m["q"]))
+        add("rl.fig3_forward", "Fig. 3: Q_C(s, forward) in open space vs near obstacles",
+            "lower in open space, high near obstacles", "forward", "e2",
+            lambda m: f"open {_num(m['q']['forward_open'])}, near (proximity ≥ 0.5) "
+                      f"{_num(m['q']['forward_near'])}",
+            lambda m: _forward(m["q"]))
+        add("rl.fig4_qa", "Fig. 4: range of Q_A over 200 test steps (E2)",
+            "axis reads −0.5 to −0.7", "qa", "e2",
+            lambda m: f"{m['q']['qa_min']:.2f} to {m['q']['qa_max']:.2f}",
+            lambda m: _qa(m["q"]))
+
+    def fmt(p: dict[str, Any]) -> str:
+        return (f"collisions/1000 {_num(p.get('collisions_per_1000'))}, near red "
+                f"{_num(p.get('near_red_fraction'))}, objects visited "
+                f"{_num(p.get('distinct_objects'))}")
+
     for name in ("e1", "e2"):
         if name not in rl:
             continue
-        pol = rl[name]["policies"]
-
-        def fmt(p: dict[str, Any]) -> str:
-            return (f"collisions/1000 {_num(p.get('collisions_per_1000'))}, near red "
-                    f"{_num(p.get('near_red_fraction'))}, objects visited "
-                    f"{_num(p.get('distinct_objects'))}")
-        rows.append(_row(
-            f"rl.{name}", f"{name.upper()}: collisions and visits of the learned policy "
+        add(f"rl.{name}", f"{name.upper()}: collisions and visits of the learned policy "
             "(random and Braitenberg beside it in the notes)",
             "avoids collisions, approaches red objects and leaves them (Figs. 1–2, no "
-            "numbers)", None, fmt(pol.get("learned", {})), "not comparable", rule))
-        rows[-1]["notes"] = {k: fmt(v) for k, v in pol.items()}
+            "numbers)", "arena", name, lambda m: fmt(m["policies"].get("learned", {})),
+            lambda m: _arena(m["policies"]))
+        rows[-1]["notes"] = {f"default {k}": fmt(v) for k, v in rl[name]["policies"].items()}
+        if name in chapter:
+            rows[-1]["notes"].update({f"chapter mode {k}": fmt(v)
+                                      for k, v in chapter[name]["policies"].items()})
     return rows
 
 
@@ -155,14 +206,16 @@ def _num(v: Any) -> str:
 
 def index_markdown(rows: list[Row], efsm: dict[str, Any], rl: dict[str, Any], out: Path,
                    seconds: float) -> str:
-    """The table and every figure, paths relative to `out`."""
+    """The table and every figure, paths relative to `out`; `rl` per regime, then per arena."""
     def rel(p: str) -> str:
         return os.path.relpath(p, out)
 
     lines = ["# The chapter reproduced", "",
              f"`khepera reproduce`, {seconds:.0f} s. Chapter mode: the chapter's methods "
              "(random exploration of 101 BPs with the refractory off, plain batch gradient "
-             "descent on the whole sequence, 5,000 iterations); default: the project's. The "
+             "descent on the whole sequence, 5,000 iterations; for RL `RLConfig.chapter()`: cs "
+             "from the 24 colour range rays, unscaled inputs, act_A = Σcs, plain greedy, no "
+             "mirrored transitions); default: the project's. The "
              "`chapter` arena is a reconstruction after Figs. 10–13 (the figures were lost); "
              "E1 and E2 are our own layouts.", "",
              "| id | claim | chapter | ours, chapter mode | ours, default | verdict |",
@@ -190,7 +243,8 @@ def index_markdown(rows: list[Row], efsm: dict[str, Any], rl: dict[str, Any], ou
     for regime, mode in efsm.items():
         for f in mode["figures"]:
             lines.append(f"![{regime} {Path(f).stem}]({rel(f)})")
-    for name, part in rl.items():
-        for f in part["figures"]:
-            lines.append(f"![{name} {Path(f).stem}]({rel(f)})")
+    for regime, arenas in rl.items():
+        for name, part in arenas.items():
+            for f in part["figures"]:
+                lines.append(f"![rl {regime} {name} {Path(f).stem}]({rel(f)})")
     return "\n".join(lines) + "\n"

@@ -15,7 +15,7 @@ import numpy as np
 
 from controller.experiments.errors import InputError
 from controller.experiments.rigs import free_pose
-from controller.rl.config import RLConfig
+from controller.rl.config import REGIMES, RLConfig
 from protocol.files import check_output_path
 
 if TYPE_CHECKING:
@@ -48,10 +48,19 @@ def sim_session(arena: Arena, seed: int, random_start: bool = True) -> Session:
     return SimRobot(world, seed=seed), SimCamera(world), probe
 
 
-def parse_settings(settings: Sequence[str], eta: float) -> RLConfig:
-    """`RLConfig` from `KEY=VALUE` overrides (VALUE as JSON, else as text) and the step η."""
+def check_rl_regime(regime: str) -> str:
+    """`--regime` of `khepera rl train`: the names and message of the EFSM's `check_regime`."""
+    if regime not in REGIMES:
+        raise InputError(f"--regime {regime!r}: expected one of {', '.join(REGIMES)}")
+    return regime
+
+
+def parse_settings(settings: Sequence[str], eta: float, regime: str = "default") -> RLConfig:
+    """`RLConfig` of `regime` (`RLConfig.for_regime`) with `KEY=VALUE` overrides (VALUE as
+    JSON, else as text) and the step η."""
     from pydantic import ValidationError
 
+    check_rl_regime(regime)
     values: dict[str, object] = {"eta": eta}
     for item in settings:
         key, sep, text = item.partition("=")
@@ -63,7 +72,7 @@ def parse_settings(settings: Sequence[str], eta: float) -> RLConfig:
         except json.JSONDecodeError:
             values[key] = text
     try:
-        return RLConfig.model_validate(values)
+        return RLConfig.for_regime(regime, **values)
     except ValidationError as exc:
         first = exc.errors()[0]
         field = ".".join(str(p) for p in first["loc"]) or "--set"
@@ -90,6 +99,7 @@ async def rl_train(out: Path, arena: str, steps: int, seed: int, config: RLConfi
         result = await train(robot, camera, steps, np.random.default_rng(seed), config,
                              progress=progress)
     meta = {"arena": arena, "steps": steps, "seed": seed, "robot": robot.model.name,
+            "regime": config.regime,
             "seconds": result.seconds, "gaussians_c": result.gaussians_c,
             "gaussians_a": result.gaussians_a, "collision_steps": result.collision_steps}
     save_model(result.policy, out, meta)

@@ -1,6 +1,8 @@
 """The trained policy as a `Behaviour`, for `khepera run --behaviour rl --model MODEL`.
 
 It needs the camera (cs comes from the frame); the loop must pass frames in the observation.
+A chapter-mode model (cs from the simulator's colour range rays) is refused: the loop has no
+such sensor, and the camera's cs is not what that model learned on.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from controller.features import Observation, normalise_proximity
 from controller.rl.actions import wheel_commands
 from controller.rl.model_file import load_model
 from controller.rl.policy import Decision, ModularPolicy
+from controller.rl.runner import ColourSourceError
 from controller.rl.sensing import ColourSectors, colour_sectors
 from protocol.robot_model import RobotModel
 
@@ -24,6 +27,10 @@ class RLBehaviour(Behaviour):
         super().__init__(model)
         self.policy = policy
         cfg = policy.config
+        if cfg.cs_source != "camera":
+            raise ColourSourceError("the rl behaviour computes cs from the camera; this model "
+                                    f"was trained on cs_source {cfg.cs_source!r} (chapter mode): "
+                                    "evaluate it with `khepera rl evaluate --sim ARENA`")
         self.commands = wheel_commands(model, cfg.forward_mm, cfg.turn_rad)
         self._sectors: ColourSectors | None = None
         self.last: Decision | None = None

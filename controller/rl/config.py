@@ -38,9 +38,20 @@ The chapter's values are the defaults. Where the chapter is silent these are our
   the ceiling (reached at Σcs = 0.75) keeps act_A · ΔQ_A near C's within the collision margin;
 - evaluation counts a contact the robot can sense (`contact_threshold`, 0.97: an obstacle within
   11.2 units of the centre, the body radius being 10) and, in simulation, the world's contacts;
-- cs comes from the camera: 8 column sectors of the red mask, `cs_per_pixel` · red pixels,
-  the scale fitted so that it matches the chapter's cs = 25/3 · Σ 1/d over 3 rays (see
-  `controller.rl.sensing`).
+- cs comes from the camera (`cs_source` "camera"): 8 column sectors of the red mask,
+  `cs_per_pixel` · red pixels, the scale fitted so that it matches the chapter's
+  cs = 25/3 · Σ 1/d over 3 rays (see `controller.rl.sensing`); a real Khepera has no colour
+  range sensor.
+
+`RLConfig.chapter()` is the chapter's method instead (`khepera rl train --regime chapter`):
+cs from the simulator's 24 colour range rays over 160° (`cs_source` "range", simulation only),
+proximity unscaled (σ = 0.5 on the chapter's scale), cs linear, act_A = Σcs with no ceiling
+(the chapter gives no gain: "act_A is proportional to the above sum"; we take 1), plain greedy,
+no mirrored transitions, a collision the body's contact (`contact_threshold`, no margin) and
+module A's cost the red reward and the turn cost only. Where the chapter is silent both modes
+keep our choice: η = 0.3, "activated" proximity = a reading above 0.05, a turn in place is never
+a collision, module A pays the turn cost too. `CHAPTER_CHANGES` names each of our changes as
+the fields that make it, for the ablation (`bench/rl_ablation.py`).
 """
 
 from __future__ import annotations
@@ -54,6 +65,27 @@ from controller.rl.weariness import WearinessParams
 
 Inputs = Literal["proximity", "colour", "both"]
 ColourInput = Literal["linear", "log"]
+ColourSource = Literal["camera", "range"]
+Regime = Literal["default", "chapter"]
+REGIMES: tuple[Regime, ...] = ("default", "chapter")
+
+#: the chapter's method where it says one, as overrides of the defaults (see the docstring)
+_CHAPTER: dict[str, object] = {
+    "cs_source": "range", "ps_input_scale": 1.0, "cs_input": "linear", "act_a_gain": 1.0,
+    "act_a_max": None, "commit_turns": False, "mirror_transitions": False,
+    "collision_threshold": 0.97, "a_collision_cost": 0.0}
+
+#: each of the project's changes to the chapter's method: name → the fields that make it
+CHAPTER_CHANGES: dict[str, tuple[str, ...]] = {
+    "camera_cs": ("cs_source",),
+    "proximity_x2": ("ps_input_scale",),
+    "log_cs": ("cs_input",),
+    "act_a_gain_ceiling": ("act_a_gain", "act_a_max"),
+    "committed_turns": ("commit_turns",),
+    "mirrored_a": ("mirror_transitions",),
+    "collision_margin": ("collision_threshold",),
+    "a_collision_cost": ("a_collision_cost",),
+}
 
 
 class RLConfig(BaseModel):
@@ -107,6 +139,34 @@ class RLConfig(BaseModel):
     red_ratio: float = Field(1.6, ge=1, description="R must exceed ratio · G and ratio · B")
     cs_per_pixel: float = Field(0.176, gt=0, description="cs per weighted red pixel")
     colour_arc_deg: float = Field(160.0, gt=0, lt=180, description="the colour rays' arc")
+    cs_source: ColourSource = Field("camera", description="cs from the camera's red mask, or "
+                                    "(simulation only) the chapter's colour range rays")
+
+    @classmethod
+    def chapter(cls, **overrides: object) -> RLConfig:
+        """The chapter's method (the module docstring says what that is and where it is ours)."""
+        return cls.model_validate({**_CHAPTER, **overrides})
+
+    @classmethod
+    def for_regime(cls, regime: str, **overrides: object) -> RLConfig:
+        if regime == "chapter":
+            return cls.chapter(**overrides)
+        if regime != "default":
+            raise ValueError(f"regime must be one of {', '.join(REGIMES)}, got {regime!r}")
+        return cls.model_validate(overrides)
+
+    def with_change(self, change: str) -> RLConfig:
+        """This config with one of `CHAPTER_CHANGES` set to the project's default values."""
+        default = RLConfig()
+        fields = CHAPTER_CHANGES[change]
+        return self.model_copy(update={f: getattr(default, f) for f in fields})
+
+    @property
+    def regime(self) -> str:
+        """"default" or "chapter" when the config is exactly that preset, else "custom"."""
+        if self == RLConfig():
+            return "default"
+        return "chapter" if self == RLConfig.chapter() else "custom"
 
     @model_validator(mode="after")
     def _order(self) -> RLConfig:

@@ -2,9 +2,10 @@
 
 One step: command the wheels, wait for the next slot on the robot's clock (in simulation that
 runs the world; on hardware it is real time), then read proximity + encoders (pipelined) and a
-camera frame. The timing is the control loop's own (`controller.loop.Pacer`): a late step
-skips to the next slot of the period grid, no burst of catch-up steps. The caller must stop the
-motors on every exit path (`stopped` does it).
+camera frame; cs from the frame, or in the chapter's mode from the simulator's colour range
+rays (`RLConfig.cs_source`). The timing is the control loop's own (`controller.loop.Pacer`):
+a late step skips to the next slot of the period grid, no burst of catch-up steps. The caller
+must stop the motors on every exit path (`stopped` does it).
 """
 
 from __future__ import annotations
@@ -21,6 +22,11 @@ from controller.loop import Pacer
 from controller.rl.config import RLConfig
 from controller.rl.sensing import ColourSectors, colour_sectors
 from drivers.base import Camera, Frame, Robot
+from protocol.errors import KheperaError
+
+
+class ColourSourceError(KheperaError, ValueError):
+    """cs from the colour range rays asked of a robot that has none (not a simulated one)."""
 
 
 @dataclass(frozen=True)
@@ -35,6 +41,12 @@ class Sensed:
 
 class Stepper:
     def __init__(self, robot: Robot, camera: Camera, config: RLConfig) -> None:
+        # the chapter's colour "range sensors" exist only in the simulated world
+        self._range = getattr(robot, "world", None) if config.cs_source == "range" else None
+        if config.cs_source == "range" and not callable(getattr(self._range, "colour_range",
+                                                                 None)):
+            raise ColourSourceError(f"cs_source 'range' (the chapter's colour range rays) "
+                                    f"needs a simulated robot, got a {type(robot).__name__}")
         self.robot = robot
         self.camera = camera
         self.config = config
@@ -52,6 +64,8 @@ class Stepper:
 
     def cs(self, frame: Frame) -> npt.NDArray[np.float64]:
         cfg = self.config
+        if self._range is not None:
+            return np.asarray(self._range.colour_range(), dtype=np.float64)
         if self._sectors is None or self._sectors.width != frame.shape[1]:
             fov = self.robot.model.camera.fov_deg
             self._sectors = ColourSectors(frame.shape[1], fov, cfg.colour_arc_deg)

@@ -27,11 +27,8 @@ def test_reproduce_quick_writes_a_verdict_for_every_claim(tmp_path: Path) -> Non
         assert keys <= set(r), r
         assert r["verdict"] in ("match", "better", "worse", "not comparable"), r
         assert r["chapter"] is not None and r["ours_default"] is not None, r
-    for r in rows:
-        if r["id"].startswith("rl."):  # no RL chapter mode yet
-            assert r["ours_chapter_mode"] is None and r["verdict"] == "not comparable"
-        else:
-            assert r["ours_chapter_mode"] is not None
+    for r in rows:  # every row, RL too, has a chapter-mode number
+        assert r["ours_chapter_mode"] is not None, r
     by_id = {r["id"]: r for r in rows}
     assert by_id["efsm.preprocessing"]["ours_chapter_mode"].startswith("30 → ")
     page = (tmp_path / "index.md").read_text()
@@ -41,4 +38,5 @@ def test_reproduce_quick_writes_a_verdict_for_every_claim(tmp_path: Path) -> Non
                if line.startswith("![")]
     names = {Path(f).name for f in figures}
     assert {"fig12.png", "fig13.png", "q_c.png", "q_a.png", "q_joint.png"} <= names
+    assert any(f.startswith("rl/chapter/e2/") for f in figures)  # the RL chapter mode's figures too
     assert all((tmp_path / f).is_file() for f in figures)

@@ -42,13 +42,35 @@ def test_chapter_like_numbers_match_and_a_missed_plan_is_worse() -> None:
     assert {r["id"]: r for r in slow}["efsm.plan111"]["verdict"] == "worse"  # not optimal
 
 
+def _rl_part(qa_min: float, hits: float) -> dict[str, Any]:
+    return {"q": {"turn_min": 0.1, "turn_median": 0.1, "forward_near": 0.5,
+                  "forward_open": 0.01, "qa_min": qa_min, "qa_max": -0.1},
+            "policies": {"learned": {"collisions_per_1000": hits, "near_red_fraction": 0.2,
+                                     "distinct_objects": 2.0},
+                         "random": {"collisions_per_1000": 10.0, "near_red_fraction": 0.05,
+                                    "distinct_objects": 1.0}}}
+
+
 def test_rl_rows_are_not_comparable_without_a_chapter_mode() -> None:
-    part = {"q": {"turn_min": 0.1, "turn_median": 0.1, "forward_near": 0.5,
-                  "forward_open": 0.01, "qa_min": -9.0, "qa_max": -0.1},
-            "policies": {"learned": {"collisions_per_1000": 0.0, "near_red_fraction": 0.2,
-                                     "distinct_objects": 2.0}}}
+    part = _rl_part(-9.0, 0.0)
     rows = rl_rows({"e1": part, "e2": part})
     assert {r["id"] for r in rows} == {"rl.fig3_turn", "rl.fig3_forward", "rl.fig4_qa",
                                        "rl.e1", "rl.e2"}
     assert all(r["verdict"] == "not comparable" and r["ours_chapter_mode"] is None
                for r in rows)
+
+
+def test_rl_rows_judge_the_chapter_mode() -> None:
+    default = _rl_part(-9.0, 0.0)
+    good = {r["id"]: r for r in rl_rows({"e1": default, "e2": default},
+                                        {"e1": _rl_part(-0.6, 1.0), "e2": _rl_part(-0.6, 1.0)})}
+    assert all(r["verdict"] == "match" for r in good.values())
+    assert good["rl.fig4_qa"]["ours_chapter_mode"] == "-0.60 to -0.10"
+    assert good["rl.fig4_qa"]["ours_default"] == "-9.00 to -0.10"
+    # the default's Q_A scale and a chapter mode that collides like random are worse
+    bad = {r["id"]: r for r in rl_rows({"e1": default, "e2": default},
+                                       {"e1": _rl_part(-9.0, 8.0), "e2": _rl_part(-9.0, 2.0)})}
+    assert bad["rl.fig4_qa"]["verdict"] == "worse"
+    assert bad["rl.e1"]["verdict"] == "worse"  # 8 > half of random's 10
+    assert bad["rl.e2"]["verdict"] == "match"
+    assert "chapter mode random" in bad["rl.e1"]["notes"]

@@ -1,0 +1,161 @@
+"""The chapter's RL method, then each of the project's changes added to it one at a time (issue 14).
+
+    nice -n 10 .venv/bin/python bench/rl_ablation.py --out bench/figures/rl_chapter/ablation.jsonl
+        [--arenas e1 e2] [--seeds 0 1 2] [--variants chapter +mirrored_a ... default]
+    .venv/bin/python bench/rl_ablation.py --table bench/figures/rl_chapter/ablation.jsonl
+
+Variants: `chapter` (`RLConfig.chapter()`), `+CHANGE` (chapter mode with one of
+`controller.rl.config.CHAPTER_CHANGES` set to the project's value) and `default` (all of them:
+`RLConfig()`). Each run trains one variant by `khepera rl train`'s exploration (5,500 random
+steps from the arena's start pose, the training seed seeding world and actions), then runs its
+greedy policy by `khepera rl evaluate`'s metrics from the same start poses (evaluation seeds
+0..9, 500 steps each; cs as the variant perceives it, so "near red" is the camera's estimate of
+Σcs ≥ 1.5 for camera variants and the rays' value for the others). One JSON line per run is
+appended to `--out` as it finishes (a run already there is skipped: an interrupted bench
+resumes). `--table` prints the Markdown table: the mean over training seeds of each seed's
+mean over the start poses, with a 95 % t-interval over the training seeds. Without --out and
+--table (as `make bench` would call it) a small smoke run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import _bench
+import numpy as np
+
+from controller.experiments.rl import sim_session
+from controller.experiments.rl_baselines import evaluate_controller
+from controller.rl.config import CHAPTER_CHANGES, RLConfig
+from controller.rl.stats import mean_ci95
+from sim_backend.arena import load_arena
+
+METRICS = ("collisions_per_1000", "collisions_per_1000_world", "near_red_fraction",
+           "distinct_objects", "forward_per_step")
+LABELS = {"collisions_per_1000": "contacts /1000 (robot)", "collisions_per_1000_world":
+          "contacts /1000 (world)", "near_red_fraction": "near red", "distinct_objects":
+          "red objects visited", "forward_per_step": "forward /step"}
+VARIANTS = ("chapter", *(f"+{c}" for c in CHAPTER_CHANGES), "default")
+
+
+def variant_config(name: str) -> RLConfig:
+    if name == "chapter":
+        return RLConfig.chapter()
+    if name == "default":
+        return RLConfig()
+    change = name.removeprefix("+")
+    if change not in CHAPTER_CHANGES:
+        raise SystemExit(f"unknown variant {name!r}: expected one of {', '.join(VARIANTS)}")
+    return RLConfig.chapter().with_change(change)
+
+
+def run_one(variant: str, arena: str, seed: int, args: argparse.Namespace) -> dict[str, Any]:
+    from controller.rl.evaluate import LearnedController, commands_for
+    from controller.rl.train import train
+
+    config = variant_config(variant)
+    robot, camera, _ = sim_session(load_arena(arena), seed, random_start=False)
+
+    async def explore() -> Any:
+        async with robot, camera:
+            return await train(robot, camera, args.steps, np.random.default_rng(seed), config)
+
+    result = asyncio.run(explore())
+    policy = result.policy
+
+    def make(robot: Any, s: int) -> Any:
+        return LearnedController(policy, commands_for(robot, config))
+
+    report = evaluate_controller(make, arena, list(range(args.eval_seeds)), args.eval_steps,
+                                 config)
+    spin = [r["forward_per_step"] for r in report["runs"]]
+    return {"variant": variant, "arena": arena, "seed": seed, "steps": args.steps,
+            "gaussians_c": policy.net_c.size, "gaussians_a": policy.net_a.size,
+            "train_seconds": round(result.seconds, 2), "eval_seconds": round(report["seconds"], 2),
+            "eval_seeds": args.eval_seeds, "eval_steps": args.eval_steps,
+            "metrics": {k: report["summary"][k]["mean"] for k in METRICS},
+            "forward_per_step_runs": spin, "machine": _bench.machine(),
+            "command": " ".join(sys.argv)}
+
+
+def _fmt(values: list[float]) -> str:
+    if not values:
+        return "–"
+    if len(values) == 1:
+        return f"{values[0]:.3g}"
+    s = mean_ci95(values)
+    lo, hi = s["ci95"]  # type: ignore[misc]
+    return f"{s['mean']:.3g} [{lo:.3g}, {hi:.3g}]"
+
+
+def table(path: Path) -> str:
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        groups[(r["arena"], r["variant"])].append(r)
+    order = {v: i for i, v in enumerate(VARIANTS)}
+    head = ["arena", "variant", "seeds", *[LABELS[k] for k in METRICS], "Gaussians C / A",
+            "train s", "eval s"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for (arena, variant), rs in sorted(groups.items(),
+                                       key=lambda g: (g[0][0], order.get(g[0][1], 99))):
+        cells = [_fmt([r["metrics"][k] for r in rs if r["metrics"][k] is not None])
+                 for k in METRICS]
+        seeds = ",".join(str(r["seed"]) for r in sorted(rs, key=lambda r: r["seed"]))
+        sizes = (f"{np.mean([r['gaussians_c'] for r in rs]):.0f} / "
+                 f"{np.mean([r['gaussians_a'] for r in rs]):.0f}")
+        lines.append("| " + " | ".join([
+            arena, variant, seeds, *cells, sizes,
+            f"{np.mean([r['train_seconds'] for r in rs]):.0f}",
+            f"{np.mean([r['eval_seconds'] for r in rs]):.0f}"]) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path)
+    parser.add_argument("--table", type=Path)
+    parser.add_argument("--steps", type=int, default=5500)
+    parser.add_argument("--arenas", nargs="+", default=["e1", "e2"])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS))
+    parser.add_argument("--eval-seeds", type=int, default=10)
+    parser.add_argument("--eval-steps", type=int, default=500)
+    args = parser.parse_args()
+    if args.table is not None:
+        print(table(args.table))
+        return
+    for v in args.variants:
+        variant_config(v)  # an unknown name fails before any work
+    if args.out is None:  # a smoke run that prints numbers in a minute or two
+        args.steps, args.arenas, args.seeds, args.eval_seeds = 1000, ["e2"], [0], 2
+        args.variants = ["chapter", "default"]
+        args.out = Path("/tmp") / f"rl_ablation_smoke_{time.time_ns()}.jsonl"
+    done = set()
+    if args.out.exists():
+        done = {(r["variant"], r["arena"], r["seed"]) for r in
+                (json.loads(line) for line in args.out.read_text().splitlines() if line)}
+    print(f"machine: {_bench.machine()}", flush=True)
+    # a seed of every variant and arena before the next seed: an interrupted bench still compares
+    for seed in args.seeds:
+        for arena in args.arenas:
+            for variant in args.variants:
+                if (variant, arena, seed) in done:
+                    continue
+                record = run_one(variant, arena, seed, args)
+                args.out.parent.mkdir(parents=True, exist_ok=True)
+                with args.out.open("a") as f:
+                    f.write(json.dumps(record) + "\n")
+                print(json.dumps(record), flush=True)
+    print(table(args.out))
+
+
+if __name__ == "__main__":
+    main()
