@@ -1,20 +1,27 @@
-"""The chapter's RL method, then each of the project's changes added to it one at a time (issue 14).
+"""The chapter's RL method, each of the project's changes added to it one at a time (issue 14).
 
     nice -n 10 .venv/bin/python bench/rl_ablation.py --out bench/figures/rl_chapter/ablation.jsonl
         [--arenas e1 e2] [--seeds 0 1 2] [--variants chapter +mirrored_a ... default]
     .venv/bin/python bench/rl_ablation.py --table bench/figures/rl_chapter/ablation.jsonl
+    nice -n 10 .venv/bin/python bench/rl_ablation.py --figures bench/figures/rl_chapter
+        [--variants chapter default]
 
 Variants: `chapter` (`RLConfig.chapter()`), `+CHANGE` (chapter mode with one of
-`controller.rl.config.CHAPTER_CHANGES` set to the project's value) and `default` (all of them:
-`RLConfig()`). Each run trains one variant by `khepera rl train`'s exploration (5,500 random
-steps from the arena's start pose, the training seed seeding world and actions), then runs its
-greedy policy by `khepera rl evaluate`'s metrics from the same start poses (evaluation seeds
-0..9, 500 steps each; cs as the variant perceives it, so "near red" is the camera's estimate of
-Σcs ≥ 1.5 for camera variants and the rays' value for the others). One JSON line per run is
-appended to `--out` as it finishes (a run already there is skipped: an interrupted bench
-resumes). `--table` prints the Markdown table: the mean over training seeds of each seed's
-mean over the start poses, with a 95 % t-interval over the training seeds. Without --out and
---table (as `make bench` would call it) a small smoke run.
+`controller.rl.config.CHAPTER_CHANGES` set to the project's value), `default` (all of them:
+`RLConfig()`) and `-CHANGE` (the default with that one change taken back to the chapter's).
+Each run trains one variant by `khepera rl train`'s exploration (5,500 random steps from the
+arena's start pose, the training seed seeding world and actions), then runs its greedy policy
+by `khepera rl evaluate`'s metrics from the same start poses (evaluation seeds 0..9, 500 steps
+each; cs as the variant perceives it, so "near red" is the camera's estimate of Σcs ≥ 1.5 for
+camera variants and the rays' value for the others). One JSON line per run is appended to
+`--out` as it finishes (a run already there is skipped: an interrupted bench resumes).
+`--table` prints the Markdown table: the mean over training seeds of each seed's mean over the
+start poses, with a 95 % t-interval over the training seeds. Without --out and --table a small
+smoke run. `--figures DIR` trains each named variant on the first `--seeds` in each arena and
+writes, as `khepera rl evaluate --figures` does, the test path from start pose
+`--figure-start` (500 steps, step numbers every 50), Q_C, Q_A and the joint Q over its first
+200 steps and the Gaussians allocated, into DIR/VARIANT/ARENA_seedS_startP/ (+ and − spelled
+plus_, minus_).
 """
 
 from __future__ import annotations
@@ -42,7 +49,8 @@ METRICS = ("collisions_per_1000", "collisions_per_1000_world", "near_red_fractio
 LABELS = {"collisions_per_1000": "contacts /1000 (robot)", "collisions_per_1000_world":
           "contacts /1000 (world)", "near_red_fraction": "near red", "distinct_objects":
           "red objects visited", "forward_per_step": "forward /step"}
-VARIANTS = ("chapter", *(f"+{c}" for c in CHAPTER_CHANGES), "default")
+VARIANTS = ("chapter", *(f"+{c}" for c in CHAPTER_CHANGES), "default",
+            *(f"-{c}" for c in CHAPTER_CHANGES))
 
 
 def variant_config(name: str) -> RLConfig:
@@ -50,10 +58,14 @@ def variant_config(name: str) -> RLConfig:
         return RLConfig.chapter()
     if name == "default":
         return RLConfig()
-    change = name.removeprefix("+")
-    if change not in CHAPTER_CHANGES:
+    change = name[1:]
+    if name[:1] not in "+-" or change not in CHAPTER_CHANGES:
         raise SystemExit(f"unknown variant {name!r}: expected one of {', '.join(VARIANTS)}")
-    return RLConfig.chapter().with_change(change)
+    if name[0] == "+":
+        return RLConfig.chapter().with_change(change)
+    chapter = RLConfig.chapter()  # the default with this one change taken back
+    return RLConfig().model_copy(update={f: getattr(chapter, f)
+                                         for f in CHAPTER_CHANGES[change]})
 
 
 def run_one(variant: str, arena: str, seed: int, args: argparse.Namespace) -> dict[str, Any]:
@@ -83,6 +95,41 @@ def run_one(variant: str, arena: str, seed: int, args: argparse.Namespace) -> di
             "metrics": {k: report["summary"][k]["mean"] for k in METRICS},
             "forward_per_step_runs": spin, "machine": _bench.machine(),
             "command": " ".join(sys.argv)}
+
+
+async def _train_and_test(variant: str, arena: Any, steps: int, eval_steps: int, seed: int,
+                          start: int) -> tuple[Any, Any]:
+    from controller.behaviours import Braitenberg
+    from controller.rl.evaluate import compare
+    from controller.rl.train import train
+
+    robot, camera, _ = sim_session(arena, seed, random_start=False)
+    async with robot, camera:
+        result = await train(robot, camera, steps, np.random.default_rng(seed),
+                             variant_config(variant))
+    comparison = await compare(result.policy, lambda s: sim_session(arena, s), [start],
+                               eval_steps, lambda r: Braitenberg(r.model))
+    return result, comparison
+
+
+def write_variant_figures(folder: Path, variants: list[str], arenas: list[str],
+                          steps: int, eval_steps: int, seed: int, start: int) -> list[str]:
+    from controller.rl.figures import write_figures
+
+    written: list[str] = []
+    for variant in variants:
+        for arena_name in arenas:
+            arena = load_arena(arena_name)
+            result, comparison = asyncio.run(_train_and_test(variant, arena, steps, eval_steps,
+                                                             seed, start))
+            name = variant.replace("+", "plus_").replace("-", "minus_")
+            written += write_figures(folder / name / f"{arena_name}_seed{seed}_start{start}",
+                                     arena,
+                                     comparison, {"gaussians_c": result.gaussians_c,
+                                                  "gaussians_a": result.gaussians_a})
+            print(f"{variant} {arena_name}: {comparison.report['policies']['learned']}",
+                  flush=True)
+    return written
 
 
 def _fmt(values: list[float]) -> str:
@@ -122,6 +169,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path)
     parser.add_argument("--table", type=Path)
+    parser.add_argument("--figures", type=Path)
+    parser.add_argument("--figure-start", type=int, default=0,
+                        help="with --figures: the start pose (evaluation seed) drawn")
     parser.add_argument("--steps", type=int, default=5500)
     parser.add_argument("--arenas", nargs="+", default=["e1", "e2"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -134,6 +184,12 @@ def main() -> None:
         return
     for v in args.variants:
         variant_config(v)  # an unknown name fails before any work
+    if args.figures is not None:
+        names = args.variants if args.variants != list(VARIANTS) else ["chapter", "default"]
+        for path in write_variant_figures(args.figures, names, args.arenas, args.steps,
+                                          args.eval_steps, args.seeds[0], args.figure_start):
+            print(path)
+        return
     if args.out is None:  # a smoke run that prints numbers in a minute or two
         args.steps, args.arenas, args.seeds, args.eval_seeds = 1000, ["e2"], [0], 2
         args.variants = ["chapter", "default"]

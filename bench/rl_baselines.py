@@ -1,7 +1,7 @@
 """The chapter's learner against Stable-Baselines3 DQN and PPO on the same task (issue 18).
 
     nice -n 10 .venv/bin/python bench/rl_baselines.py --out runs.jsonl [--steps 5500 55000]
-        [--arenas e1 e2] [--seeds 0 1 2] [--methods chapter dqn ppo] [--shard 0/2]
+        [--arenas e1 e2] [--seeds 0 1 2] [--methods chapter chapter-mode dqn ppo] [--shard 0/2]
     .venv/bin/python bench/rl_baselines.py --table runs.jsonl
 
 Each run trains one method in one arena on one training seed, then evaluates its greedy policy
@@ -12,6 +12,8 @@ so an interrupted bench resumes; `--shard i/n` runs every n-th job, for n proces
 prints the Markdown table: per method, arena and budget the mean over training seeds of each
 seed's mean over the 10 start poses, with a 95 % t-interval over the training seeds, and the
 mean wall time. Without --out and --table (as `make bench` calls it) a small smoke run.
+Method `chapter-mode` (not run unless named) is the chapter's learner in `RLConfig.chapter()`:
+cs from the simulator's colour range rays, so its "near red" is the rays' Σcs ≥ 1.5.
 """
 
 from __future__ import annotations
@@ -41,14 +43,16 @@ LABELS = {"collisions_per_1000": "contacts /1000 (robot)", "collisions_per_1000_
           "red objects visited", "forward_per_step": "forward /step"}
 
 
-def _chapter(arena: str, steps: int, seed: int) -> tuple[Any, float]:
+def _chapter(arena: str, steps: int, seed: int, config: RLConfig | None = None
+             ) -> tuple[Any, float]:
     from controller.rl.train import train
 
     robot, camera, _ = sim_session(load_arena(arena), seed, random_start=False)
 
     async def run() -> Any:
         async with robot, camera:
-            return await train(robot, camera, steps, np.random.default_rng(seed), RLConfig())
+            return await train(robot, camera, steps, np.random.default_rng(seed),
+                               config or RLConfig())
 
     t0 = time.perf_counter()
     result = asyncio.run(run())
@@ -106,10 +110,13 @@ def run_one(method: str, arena: str, steps: int, seed: int, args: argparse.Names
         make, train_s = _reference(method), 0.0
     elif method == "chapter":
         make, train_s = _chapter(arena, steps, seed)
+    elif method == "chapter-mode":  # the same learner in `RLConfig.chapter()`, cs from the rays
+        make, train_s = _chapter(arena, steps, seed, RLConfig.chapter())
     else:
         make, train_s = _sb3(method, arena, steps, seed)
+    config = RLConfig.chapter() if method == "chapter-mode" else RLConfig()
     report = evaluate_controller(make, arena, list(range(args.eval_seeds)), args.eval_steps,
-                                 RLConfig())
+                                 config)
     means = {k: report["summary"][k]["mean"] for k in METRICS}
     return {"method": method, "arena": arena, "steps": steps, "seed": seed,
             "train_seconds": round(train_s, 2), "eval_seconds": round(report["seconds"], 2),
@@ -136,7 +143,7 @@ def table(path: Path) -> str:
     groups: dict[tuple[str, str, int], list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         groups[(r["arena"], r["method"], r["steps"])].append(r)
-    order = {"random": 0, "braitenberg": 1, "chapter": 2, "dqn": 3, "ppo": 4}
+    order = {"random": 0, "braitenberg": 1, "chapter": 2, "chapter-mode": 3, "dqn": 4, "ppo": 5}
     head = ["arena", "method", "train steps", "seeds", *[LABELS[k] for k in METRICS],
             "train s", "eval s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

@@ -122,6 +122,9 @@ async def rl_evaluate(model: Path, steps: int, seeds: int, sim: str | None = Non
     if port is not None and camera is None:
         raise InputError("--port needs --camera (cs comes from the camera)")
     policy, meta = load_model(model)
+    if port is not None and policy.config.cs_source == "range":
+        raise InputError(f"{model}: a chapter-mode model (cs from the simulator's colour range "
+                         "rays) runs in simulation only: give --sim ARENA")
     the_arena = _load_arena(sim) if sim is not None else None
 
     def sessions(seed: int) -> Session:

@@ -176,3 +176,12 @@ def test_regime_switch_of_rl_train() -> None:
     assert tweaked.commit_turns and tweaked.eta == 0.2 and tweaked.cs_source == "range"
     with pytest.raises(InputError, match="--regime 'paper'"):
         parse_settings([], 0.3, "paper")
+
+
+def test_a_chapter_model_is_refused_on_a_serial_robot(tmp_path: Path) -> None:
+    from controller.experiments.rl import rl_evaluate
+
+    save_model(ModularPolicy(CHAPTER), tmp_path / "m.npz")
+    with pytest.raises(InputError, match="simulation only"):
+        asyncio.run(rl_evaluate(tmp_path / "m.npz", 10, 1, port="socket://localhost:1",
+                                camera="0"))
