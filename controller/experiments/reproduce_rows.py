@@ -226,7 +226,18 @@ def index_markdown(rows: list[Row], efsm: dict[str, Any], rl: dict[str, Any], ou
         lines.append("| " + " | ".join("—" if c is None else str(c).replace("|", "/")
                                         for c in cells) + " |")
     lines += ["", "Verdict rules:", ""] + [f"- `{r['id']}`: {r['rule']}" for r in rows]
-    worse = [r for r in rows if r["verdict"] == "worse"]
+    rl_worse = [r for r in rows if r["verdict"] == "worse" and r["id"].startswith("rl.")]
+    worse = [r for r in rows if r["verdict"] == "worse" and not r["id"].startswith("rl.")]
+    if rl_worse:
+        lines += ["", "Where the RL chapter mode is worse: " +
+                  ", ".join(f"`{r['id']}`" for r in rl_worse) + ". With the chapter's "
+                  "settings as written (act_A = Σcs with no ceiling, no collision cost in "
+                  "module A, a collision only at contact) module A drives into red objects, "
+                  "and module C, with a dozen Gaussians over the unscaled proximity space and "
+                  "plain greedy, turns on the spot from some starts; with cs = 25/3 · Σ 1/d "
+                  "and γ = 0.85, Q_A next to red is −10 and below, not Fig. 4's −0.5 to "
+                  "−0.7. bench/RESULTS.md (issue 14, RL) adds each of the project's changes "
+                  "one at a time."]
     if worse:
         chap = efsm.get("chapter", {})
         lines += ["", "Where ours is worse: " + ", ".join(f"`{r['id']}`" for r in worse) +

@@ -5,7 +5,8 @@ The chapter's values are the defaults. Where the chapter is silent these are our
 - η = 0.3 (learning step of the weight update);
 - module C sees the 8 normalised proximity values × `ps_input_scale` (2: with σ = 0.5 a
   Gaussian then spans a quarter of the sensor range, 10 units of distance; at 1 the whole
-  reachable input space holds ~20 Gaussians and the robot mostly spins), module A the 8 colour
+  reachable input space holds 12–16 Gaussians and, with plain greedy, the robot of some
+  training seeds turns on the spot: `bench/RESULTS.md`, issue 14), module A the 8 colour
   sectors as `cs_input_scale` · ln(1 + cs / `cs_log_ref`) (`cs_input` = "log", scale 1, ref 0.1).
   cs ∝ 1/distance, so red 50–140 units away gives cs ≤ 0.3 per sector: with the linear input
   (scale · cs) every such view lies within the θ_a reach (1.07 input units) of the Gaussian at
