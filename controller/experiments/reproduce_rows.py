@@ -234,7 +234,9 @@ def index_markdown(rows: list[Row], efsm: dict[str, Any], rl: dict[str, Any], ou
                   "settings as written (act_A = Σcs with no ceiling, no collision cost in "
                   "module A, a collision only at contact) module A drives into red objects, "
                   "and module C, with a dozen Gaussians over the unscaled proximity space and "
-                  "plain greedy, turns on the spot from some starts; with cs = 25/3 · Σ 1/d "
+                  "plain greedy, turns on the spot from some starts; so few, wide Gaussians "
+                  "also blur Q_C (turns below their cost 0.1, forward below 0 in open space, "
+                  "where the exact values cannot be); with cs = 25/3 · Σ 1/d "
                   "and γ = 0.85, Q_A next to red is −10 and below, not Fig. 4's −0.5 to "
                   "−0.7. bench/RESULTS.md (issue 14, RL) adds each of the project's changes "
                   "one at a time."]
