@@ -52,7 +52,9 @@ no mirrored transitions, a collision the body's contact (`contact_threshold`, no
 module A's cost the red reward and the turn cost only. Where the chapter is silent both modes
 keep our choice: η = 0.3, "activated" proximity = a reading above 0.05, a turn in place is never
 a collision, module A pays the turn cost too. `CHAPTER_CHANGES` names each of our changes as
-the fields that make it, for the ablation (`bench/rl_ablation.py`).
+the fields that make it, for the ablation (`bench/rl_ablation.py`; `bench/RESULTS.md`, issue
+14, measures each alone on the chapter mode and left out of the default: the default needs the
+committed turns and the act_A ceiling, the others move nothing beyond 3 seeds' intervals).
 """
 
 from __future__ import annotations
