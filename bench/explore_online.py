@@ -31,7 +31,9 @@ import _bench
 import numpy as np
 import torch
 
+from controller.efsm.data.dataset import EfsmDataset
 from controller.efsm.data.symbols import SymbolScheme
+from controller.efsm.evaluation.coverage import by_place
 from controller.efsm.evaluation.evaluate import horizon_metrics
 from controller.efsm.evaluation.heldout import (
     complete_graph,
@@ -39,6 +41,7 @@ from controller.efsm.evaluation.heldout import (
     held_out_run,
     known_starts,
 )
+from controller.efsm.evaluation.world import outcome_counts, world_scores
 from controller.efsm.explore.online import Learner, OnlineConfig, explore_online
 from controller.efsm.explore.policies import POLICIES, Situation, make_policy
 from controller.efsm.explore.prequential import StoppingRule
@@ -69,11 +72,42 @@ class HeldOutSet:
         _, data, graph, starts = self.cache[seed]
         return data, graph, starts
 
+    async def world(self, model: ElmanNet, train: EfsmDataset, seed: int) -> dict[str, Any]:
+        """The `evaluation.world` block of the model on the held-out set of `seed`."""
+        data, graph, starts = await self.get(seed)
+        return world_block(model, train, data, graph, starts, self.cache[seed][0].namer)
+
     async def score(self, model: ElmanNet, seed: int) -> dict[str, dict[str, float]]:
         data, graph, starts = await self.get(seed)
         m = horizon_metrics(model, data, graph_truth(graph, data), 5, starts, SymbolScheme())
         return {h: {"symbol_accuracy": round(v["symbol_accuracy"], 4),
                     "mse": round(v["mse"], 5)} for h, v in m.items()}
+
+
+def world_block(model: ElmanNet, train: EfsmDataset, test: EfsmDataset, graph: EfsmGraph,
+                starts: list[int], namer: Any) -> dict[str, Any]:
+    scheme = SymbolScheme()
+    outcomes = outcome_counts(graph, [(train, by_place(namer, scheme)),
+                                      (test, lambda p: p.state)])
+    block = world_scores(model, graph, test, starts, 5, scheme, outcomes).block()
+    return {"stochastic_pairs": block["stochastic_pairs"],
+            "ceiling": {h: round(v, 4) for h, v in block["ceiling"].items()},
+            "expected": {h: {k: round(x, 5) for k, x in v.items()}
+                         for h, v in block["expected"].items()}}
+
+
+def rescore(folder: Path) -> None:
+    """The world block of every run `--save` kept in `folder` (its final model and held-out
+    set), one JSON line each."""
+    for final in sorted(folder.glob("*_final.pkl")):
+        with final.open("rb") as f:
+            kept = pickle.load(f)
+        with final.with_name(final.name.replace("_final", "")).open("rb") as f:
+            train = pickle.load(f)["data"]
+        starts = known_starts(kept["graph"], kept["test"], 5, 3)
+        world = world_block(kept["model"], train, kept["test"], kept["graph"], starts,
+                            kept["namer"])
+        print(json.dumps({"run": final.stem, "bps": len(train), **world}), flush=True)
 
 
 async def one_run(seed: int, policy: str, held: HeldOutSet, rule: StoppingRule,
@@ -101,6 +135,12 @@ async def one_run(seed: int, policy: str, held: HeldOutSet, rule: StoppingRule,
         with (save / f"{policy}_{seed}.pkl").open("wb") as f:
             pickle.dump({"data": res.data, "rounds": rounds}, f)
     horizons = await held.score(res.model, seed + 1)
+    world = await held.world(res.model, res.data, seed + 1)
+    if save is not None:  # the returned model and the held-out set, to score them again
+        test, graph, _ = await held.get(seed + 1)
+        with (save / f"{policy}_{seed}_final.pkl").open("wb") as f:
+            pickle.dump({"model": res.model, "test": test, "graph": graph,
+                         "namer": held.cache[seed + 1][0].namer}, f)
     pairs = {(p.state, p.a) for p in res.data.points}
     out: dict[str, Any] = {
         "seed": seed, "heldout_seed": seed + 1, "policy": policy, "bps": len(res.data),
@@ -110,6 +150,7 @@ async def one_run(seed: int, policy: str, held: HeldOutSet, rule: StoppingRule,
         "stopped_by": res.stopped_by, "pairs_visited": len(pairs),
         "min_accuracy": min(v["symbol_accuracy"] for v in horizons.values()),
         "max_mse": max(v["mse"] for v in horizons.values()), "horizons": horizons,
+        "world": world,
         "prequential": res.curve.as_dict()["symbol_error"],
         # what the robot saw and the true states, to replay other rules afterwards
         "inputs": [[round(v, 4) for v in row] for row in res.data.inputs().tolist()],
@@ -161,9 +202,14 @@ def main() -> None:
     ap.add_argument("--figure", type=Path, default=None)
     ap.add_argument("--save", type=Path, default=None, help="folder: pickle data and rounds")
     ap.add_argument("--jsonl", type=Path, default=None, help="also append the runs here")
+    ap.add_argument("--rescore", type=Path, default=None, metavar="DIR",
+                    help="only: the world block of the runs --save kept in DIR")
     ap.add_argument("--cover-synthetic", type=int, default=0, metavar="N",
                     help="only: BPs to cover the chapter-like machine, N seeds per policy")
     args = ap.parse_args()
+    if args.rescore is not None:
+        rescore(args.rescore)
+        return
     if args.cover_synthetic:
         cover_synthetic(args.cover_synthetic)
         return

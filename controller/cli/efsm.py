@@ -162,3 +162,8 @@ def _emit(report: dict[str, Any], as_json: bool, out: Path | None) -> None:
 
             for line in coverage_lines(report["coverage"]):
                 typer.echo(line)
+        if "world" in report:
+            from controller.efsm.evaluation.world import world_lines
+
+            for line in world_lines(report["world"]):
+                typer.echo(line)

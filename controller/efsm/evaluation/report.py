@@ -15,6 +15,7 @@ from controller.efsm.evaluation.evaluate import (
     program_errors,
     situatedness,
 )
+from controller.efsm.evaluation.world import outcome_counts, world_scores
 from controller.efsm.models.cscg import Cscg, CscgConfig
 from controller.efsm.models.elman import ElmanNet
 from controller.efsm.models.gru import GruNet
@@ -32,8 +33,10 @@ def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
     """Closed-loop metrics from every test BP after `warmup` (so each start has a context).
 
     With the true `graph` (the test BPs carry its state names) the report also has the
-    "coverage" block of the model; `locate` names training BPs as the graph's states (default:
-    by their recorded names).
+    "coverage" block of the model and the "world" block (`evaluation.world`: the outcome
+    distributions the runs saw, the model's expected scores under them and the ceiling of a
+    predictor that knows the state); `locate` names training BPs as the graph's states
+    (default: by their recorded names).
 
     The GRU gets fewer iterations than the Elman network by default: PyTorch's CPU GRU
     costs ~8 ms per iteration here, and it converges faster.
@@ -55,9 +58,13 @@ def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
     main = {"train_mse": one_step_mse(model, train_data), "horizons": errors.metrics()}
     extra: dict[str, Any] = {}
     if graph is not None:
-        cov = coverage(graph, train_data, test_data, starts, horizon, scheme,
-                       locate or by_name(graph))
+        located = locate or by_name(graph)
+        cov = coverage(graph, train_data, test_data, starts, horizon, scheme, located)
         extra["coverage"] = coverage_block(cov, errors)
+        outcomes = outcome_counts(graph, [(train_data, located),
+                                          (test_data, lambda p: p.state)])
+        extra["world"] = world_scores(model, graph, test_data, starts, horizon, scheme,
+                                      outcomes).block()
     return {
         "train_mse": main["train_mse"], "horizons": main["horizons"],
         "baselines": {"lookup": block(lookup), "gru": {**block(gru), "seconds": gru_fit.seconds},
