@@ -2,11 +2,18 @@
 
 Host side: `encode_command` and `decode_reply`. Robot side: `decode_command` and `encode_reply`.
 Lines passed in here carry no terminator (the framer strips it); encoders add one.
+
+Each function first tries a fast path, derived from the same table (`_INT_FIELDS`): a line or
+arguments of plain in-range integers, the whole of a control step's traffic. It accepts only
+what the general path accepts and gives the same values; anything else (text fields, a wrong
+count, a space, an out-of-range value) goes through the general path, which says what is
+wrong. `tests/protocol/test_codec_fast.py` checks the two agree.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 from protocol.commands import COMMANDS, CommandSpec, Field, Kind
 from protocol.errors import (
@@ -62,13 +69,54 @@ class ErrorForms:
     protocol_error: str = PROTOCOL_ERROR_REPLY
     extra: tuple[str, ...] = field(default=(TURRET_UNSUPPORTED_REPLY,))
 
+    @cached_property
+    def _lines(self) -> frozenset[str]:
+        return frozenset((self.unknown_command, self.protocol_error, *self.extra))
+
     def is_error(self, line: str) -> bool:
-        return line in (self.unknown_command, self.protocol_error, *self.extra) or line.startswith(
-            "z,"
-        )
+        return line in self._lines or line.startswith("z,")
 
 
 DEFAULT_ERROR_FORMS = ErrorForms()
+
+
+Bounds = tuple[tuple[int, int], ...]
+
+
+def _int_bounds(fields: tuple[Field, ...], variadic: bool) -> Bounds | None:
+    """(lo, hi) of each field when all are integers and no more may follow, else None."""
+    if variadic or any(f.kind is not Kind.INT for f in fields):
+        return None
+    return tuple((f.lo, f.hi) for f in fields)
+
+
+#: letter → (the arguments' bounds, the reply's bounds), None where a fast path cannot decide
+_INT_FIELDS: dict[str, tuple[Bounds | None, Bounds | None]] = {
+    letter: (_int_bounds(spec.args, spec.variadic), _int_bounds(spec.reply, spec.variadic))
+    for letter, spec in COMMANDS.items()
+}
+
+
+def _in_bounds(values: tuple[object, ...], bounds: Bounds) -> bool:
+    """Plain ints (not bools), as many as the bounds, each within its bounds."""
+    if len(values) != len(bounds):
+        return False
+    for value, (lo, hi) in zip(values, bounds, strict=True):
+        if type(value) is not int or not lo <= value <= hi:
+            return False
+    return True
+
+
+def _fast_ints(parts: list[str], text: str, bounds: Bounds) -> tuple[int, ...] | None:
+    """The fields as `_parse_fields` would give them when all are plain in-range decimal
+    integers; None for anything else (the general path then names the fault)."""
+    if len(parts) != len(bounds) or " " in text or "_" in text:
+        return None  # int() would accept padding and underscores; the protocol does not
+    try:
+        values = tuple(map(int, parts))
+    except ValueError:
+        return None
+    return values if _in_bounds(values, bounds) else None
 
 
 def _check(spec_field: Field, value: Value, raw: bytes, error: type[ProtocolError]) -> Value:
@@ -125,6 +173,9 @@ def _text_of(line: bytes, error: type[ProtocolError]) -> str:
 
 def encode_command(letter: str, *args: Value) -> bytes:
     """Validate against the table and encode, ending with CR (what the robot expects)."""
+    fast = _INT_FIELDS.get(letter)
+    if fast is not None and fast[0] is not None and _in_bounds(args, fast[0]):
+        return ",".join([letter, *map(str, args)]).encode("ascii") + b"\r"
     spec = COMMANDS.get(letter)
     if spec is None:
         raise UnknownCommand(f"unknown command letter {letter!r}", letter.encode(errors="replace"))
@@ -148,6 +199,11 @@ def decode_reply(letter: str, line: bytes,
     parts = text.split(",")
     if parts[0] != spec.reply_letter:
         raise MalformedReply(f"reply to {letter} must start with {spec.reply_letter!r}", line)
+    bounds = _INT_FIELDS[letter][1]
+    if bounds is not None:
+        ints = _fast_ints(parts[1:], text, bounds)
+        if ints is not None:
+            return Reply(letter, ints)
     values = _parse_fields(parts[1:], spec.reply, spec.variadic, line, MalformedReply,
                            f"reply {spec.reply_letter}")
     return Reply(letter, values)
@@ -166,6 +222,11 @@ def decode_command(line: bytes) -> Command:
     spec = COMMANDS.get(letter)
     if spec is None:
         raise UnknownCommand(f"unknown command letter {letter!r}", line)
+    bounds = _INT_FIELDS[letter][0]
+    if bounds is not None:
+        ints = _fast_ints(parts[1:], text, bounds)
+        if ints is not None:
+            return Command(letter, ints)
     args = _parse_fields(parts[1:], spec.args, spec.variadic, line, MalformedCommand,
                          f"command {letter}")
     return Command(letter, args)
@@ -174,6 +235,9 @@ def decode_command(line: bytes) -> Command:
 def encode_reply(letter: str, *values: Value) -> bytes:
     """Encode the reply to command `letter`, validated against the table, ending CRLF."""
     spec = COMMANDS[letter]
+    bounds = _INT_FIELDS[letter][1]
+    if bounds is not None and _in_bounds(values, bounds):
+        return ",".join([spec.reply_letter, *map(str, values)]).encode("ascii") + REPLY_END
     raw = ",".join([spec.reply_letter, *map(str, values)]).encode("ascii", errors="replace")
     if len(values) < len(spec.reply) or (len(values) > len(spec.reply) and not spec.variadic):
         raise WrongArity(f"reply {spec.reply_letter} has {len(spec.reply)} fields, "
