@@ -191,6 +191,15 @@ def normalise_proximity(raw: Sequence[int] | npt.ArrayLike, floor: int = 0) -> F
     """
     if not 0 <= floor < MAX_READING:
         raise ValueError(f"proximity floor must be within 0..{MAX_READING - 1}, got {floor}")
+    if isinstance(raw, tuple) and raw and all(type(v) is int for v in raw) and \
+            min(raw) >= 0 and max(raw) <= MAX_READING:
+        # A driver's readings, checked in Python: numpy's checks cost more than the division.
+        # Without a floor, max(r − 0, 0) is r itself, so r / 1023 is the same number.
+        values = np.array(raw, dtype=np.float64)
+        norm = values / MAX_READING if floor == 0 else \
+            np.maximum(values - floor, 0.0) / (MAX_READING - floor)
+        norm.setflags(write=False)
+        return norm
     values = np.array(raw, dtype=np.float64)
     if values.ndim != 1:
         raise ValueError(f"expected a sequence of proximity readings, got shape {values.shape}")

@@ -278,7 +278,13 @@ class ControlLoop:
 
     async def _one_step(self, summary: LoopSummary, odometry: Odometry, t0: float) -> None:
         if self.camera is not None:
-            sensing, frame = await asyncio.gather(self.robot.sense(), self.camera.grab())
+            if self.robot.in_process and self.camera.in_process:
+                # Nothing to overlap, so no two tasks and a future per step; in this order, the
+                # order in which gather would run them, so the run is the same.
+                sensing = await self.robot.sense()
+                frame = await self.camera.grab()
+            else:
+                sensing, frame = await asyncio.gather(self.robot.sense(), self.camera.grab())
             camera = extract_features(frame, self.features)
         else:
             sensing, frame, camera = await self.robot.sense(), None, None

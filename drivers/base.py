@@ -198,6 +198,9 @@ class Robot(ABC):
 
     model: RobotModel
     clock: Clock  #: the time base of this robot: simulated, scaled or wall time
+    #: Every call completes without waiting on I/O (an in-process simulator): a caller gains
+    #: nothing by running it alongside other work, as the control loop does otherwise.
+    in_process: bool = False
 
     async def __aenter__(self) -> Self:
         await self.open()
@@ -291,6 +294,8 @@ class Camera(ABC):
 
     width: int
     height: int
+    #: `grab()` computes its frame without waiting on a device (`Robot.in_process`).
+    in_process: bool = False
 
     async def __aenter__(self) -> Self:
         await self.open()

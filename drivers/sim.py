@@ -11,6 +11,7 @@ world's seed.
 from __future__ import annotations
 
 import asyncio
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,6 +31,7 @@ from drivers.base import (
 )
 from protocol import (
     DEFAULT_ERROR_FORMS,
+    Command,
     ErrorForms,
     ErrorReply,
     ProtocolError,
@@ -41,6 +43,16 @@ from protocol import (
 )
 from sim_backend.firmware import Firmware, FirmwareState, firmware_rng
 from sim_backend.world import World
+
+
+@functools.lru_cache(maxsize=4096, typed=True)
+def _command(letter: str, *args: Value) -> Command:
+    """The command as the firmware decodes the line the host encodes: the bytes a serial link
+    would carry, minus the framer. Encoding and decoding are pure functions of the arguments
+    (with their types: `typed`, so True is not taken for 1), so a command sent again — a
+    control step sends the same few — is the same line and decodes the same; invalid ones
+    raise every time (exceptions are not cached)."""
+    return decode_command(encode_command(letter, *args).removesuffix(b"\r"))
 
 
 class SimClock:
@@ -74,6 +86,8 @@ class SimRobot(Robot):
     even when not open (a test may read a closed robot's state).
     """
 
+    in_process = True
+
     def __init__(self, world: World, *, seed: int = 0,
                  forms: ErrorForms = DEFAULT_ERROR_FORMS) -> None:
         self.world = world
@@ -92,8 +106,7 @@ class SimRobot(Robot):
 
     def _call(self, letter: str, *args: Value) -> Reply:
         try:
-            # The bytes a serial link would carry, minus the framer (one whole line each way).
-            command = decode_command(encode_command(letter, *args).removesuffix(b"\r"))
+            command = _command(letter, *args)
         except ProtocolError as exc:
             raise RobotArgumentError(f"invalid command {letter}{args}: {exc}") from exc
         try:
@@ -148,6 +161,8 @@ class SimRobot(Robot):
 
 class SimCamera(Camera):
     """Renders the world from the robot's current pose on every `grab()`."""
+
+    in_process = True
 
     def __init__(self, world: World) -> None:
         self.world = world

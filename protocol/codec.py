@@ -80,43 +80,55 @@ class ErrorForms:
 DEFAULT_ERROR_FORMS = ErrorForms()
 
 
-Bounds = tuple[tuple[int, int], ...]
+class _Ints:
+    """A field list of integers only, with nothing allowed after it: the fast paths' table."""
+
+    __slots__ = ("bounds", "uniform")
+
+    def __init__(self, fields: tuple[Field, ...]) -> None:
+        self.bounds = tuple((f.lo, f.hi) for f in fields)
+        #: the (lo, hi) all fields share (every multi-field reply of the table), else None
+        self.uniform = self.bounds[0] if len(set(self.bounds)) == 1 else None
+
+    def in_range(self, values: tuple[int, ...]) -> bool:
+        """As many ints as fields, each within its field's range."""
+        if len(values) != len(self.bounds):
+            return False
+        if self.uniform is not None:
+            lo, hi = self.uniform
+            return lo <= min(values) and max(values) <= hi
+        return all(lo <= v <= hi for v, (lo, hi) in zip(values, self.bounds, strict=True))
+
+    def holds(self, values: tuple[object, ...]) -> bool:
+        """Plain ints (not bools, not numpy integers), in range."""
+        return set(map(type, values)) <= _INT_TYPE and self.in_range(values)  # type: ignore[arg-type]
+
+    def parse(self, parts: list[str], text: str) -> tuple[int, ...] | None:
+        """The fields as `_parse_fields` would give them when all are plain in-range decimal
+        integers; None for anything else (the general path then names the fault)."""
+        if len(parts) != len(self.bounds) or " " in text or "_" in text:
+            return None  # int() would accept padding and underscores; the protocol does not
+        try:
+            values = tuple(map(int, parts))
+        except ValueError:
+            return None
+        return values if self.in_range(values) else None
 
 
-def _int_bounds(fields: tuple[Field, ...], variadic: bool) -> Bounds | None:
-    """(lo, hi) of each field when all are integers and no more may follow, else None."""
+_INT_TYPE = {int}
+
+
+def _ints(fields: tuple[Field, ...], variadic: bool) -> _Ints | None:
     if variadic or any(f.kind is not Kind.INT for f in fields):
         return None
-    return tuple((f.lo, f.hi) for f in fields)
+    return _Ints(fields)
 
 
-#: letter → (the arguments' bounds, the reply's bounds), None where a fast path cannot decide
-_INT_FIELDS: dict[str, tuple[Bounds | None, Bounds | None]] = {
-    letter: (_int_bounds(spec.args, spec.variadic), _int_bounds(spec.reply, spec.variadic))
+#: letter → (its arguments, its reply) where a fast path can decide, else None
+_INT_FIELDS: dict[str, tuple[_Ints | None, _Ints | None]] = {
+    letter: (_ints(spec.args, spec.variadic), _ints(spec.reply, spec.variadic))
     for letter, spec in COMMANDS.items()
 }
-
-
-def _in_bounds(values: tuple[object, ...], bounds: Bounds) -> bool:
-    """Plain ints (not bools), as many as the bounds, each within its bounds."""
-    if len(values) != len(bounds):
-        return False
-    for value, (lo, hi) in zip(values, bounds, strict=True):
-        if type(value) is not int or not lo <= value <= hi:
-            return False
-    return True
-
-
-def _fast_ints(parts: list[str], text: str, bounds: Bounds) -> tuple[int, ...] | None:
-    """The fields as `_parse_fields` would give them when all are plain in-range decimal
-    integers; None for anything else (the general path then names the fault)."""
-    if len(parts) != len(bounds) or " " in text or "_" in text:
-        return None  # int() would accept padding and underscores; the protocol does not
-    try:
-        values = tuple(map(int, parts))
-    except ValueError:
-        return None
-    return values if _in_bounds(values, bounds) else None
 
 
 def _check(spec_field: Field, value: Value, raw: bytes, error: type[ProtocolError]) -> Value:
@@ -174,7 +186,7 @@ def _text_of(line: bytes, error: type[ProtocolError]) -> str:
 def encode_command(letter: str, *args: Value) -> bytes:
     """Validate against the table and encode, ending with CR (what the robot expects)."""
     fast = _INT_FIELDS.get(letter)
-    if fast is not None and fast[0] is not None and _in_bounds(args, fast[0]):
+    if fast is not None and fast[0] is not None and fast[0].holds(args):
         return ",".join([letter, *map(str, args)]).encode("ascii") + b"\r"
     spec = COMMANDS.get(letter)
     if spec is None:
@@ -199,9 +211,9 @@ def decode_reply(letter: str, line: bytes,
     parts = text.split(",")
     if parts[0] != spec.reply_letter:
         raise MalformedReply(f"reply to {letter} must start with {spec.reply_letter!r}", line)
-    bounds = _INT_FIELDS[letter][1]
-    if bounds is not None:
-        ints = _fast_ints(parts[1:], text, bounds)
+    fast_reply = _INT_FIELDS[letter][1]
+    if fast_reply is not None:
+        ints = fast_reply.parse(parts[1:], text)
         if ints is not None:
             return Reply(letter, ints)
     values = _parse_fields(parts[1:], spec.reply, spec.variadic, line, MalformedReply,
@@ -222,9 +234,9 @@ def decode_command(line: bytes) -> Command:
     spec = COMMANDS.get(letter)
     if spec is None:
         raise UnknownCommand(f"unknown command letter {letter!r}", line)
-    bounds = _INT_FIELDS[letter][0]
-    if bounds is not None:
-        ints = _fast_ints(parts[1:], text, bounds)
+    fast_args = _INT_FIELDS[letter][0]
+    if fast_args is not None:
+        ints = fast_args.parse(parts[1:], text)
         if ints is not None:
             return Command(letter, ints)
     args = _parse_fields(parts[1:], spec.args, spec.variadic, line, MalformedCommand,
@@ -235,8 +247,8 @@ def decode_command(line: bytes) -> Command:
 def encode_reply(letter: str, *values: Value) -> bytes:
     """Encode the reply to command `letter`, validated against the table, ending CRLF."""
     spec = COMMANDS[letter]
-    bounds = _INT_FIELDS[letter][1]
-    if bounds is not None and _in_bounds(values, bounds):
+    fast_reply = _INT_FIELDS[letter][1]
+    if fast_reply is not None and fast_reply.holds(values):
         return ",".join([spec.reply_letter, *map(str, values)]).encode("ascii") + REPLY_END
     raw = ",".join([spec.reply_letter, *map(str, values)]).encode("ascii", errors="replace")
     if len(values) < len(spec.reply) or (len(values) > len(spec.reply) and not spec.variadic):

@@ -242,8 +242,11 @@ class Firmware:
         return encode_error(TURRET_UNSUPPORTED_REPLY)
 
     def _speed_mode(self, left: float, right: float) -> None:
-        self.state = replace(self.state, speed_mode=True, speed_target=(left, right),
-                             command_speed=(left, right))
+        st = self.state
+        # A behaviour repeats its command for many steps: then there is nothing to replace.
+        if not (st.speed_mode and st.speed_target == (left, right) == st.command_speed):
+            self.state = replace(st, speed_mode=True, speed_target=(left, right),
+                                 command_speed=(left, right))
         self.world.set_wheel_speeds(left, right)
 
     def _sensor(self, key: str, read: Any) -> tuple[int, ...]:
@@ -252,7 +255,10 @@ class Firmware:
         cached = self.state.sensor_cache.get(key)
         if cached is not None and cached[0] == slot:
             return cached[1]
-        values = tuple(int(v) for v in read())
+        raw = read()
+        # An integer array's tolist() gives the Python ints int(v) would, in one call.
+        values = tuple(raw.tolist()) if isinstance(raw, np.ndarray) and raw.dtype.kind in "iu" \
+            else tuple(int(v) for v in raw)
         self.state.sensor_cache[key] = (slot, values)
         return values
 
@@ -266,7 +272,9 @@ class Firmware:
         ticks = math.floor(pending / TICK_S + 1e-9)
         for _ in range(ticks):
             self._tick()
-        self.state = replace(self.state, residual_s=max(0.0, pending - ticks * TICK_S))
+        residual = max(0.0, pending - ticks * TICK_S)
+        if residual != self.state.residual_s:  # a control period of whole ticks leaves it at 0
+            self.state = replace(self.state, residual_s=residual)
         return ticks
 
     def _tick(self) -> None:
