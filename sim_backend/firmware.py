@@ -57,7 +57,7 @@ class WorldLike(Protocol):
 
     def set_wheel_speeds(self, left: float, right: float) -> None: ...
 
-    def step(self, dt: float) -> None: ...
+    def step(self, dt: float, times: int = 1) -> None: ...
 
     def proximity(self) -> npt.NDArray[np.integer[Any]]: ...
 
@@ -270,8 +270,13 @@ class Firmware:
             raise ValueError(f"cannot advance by a negative time {dt} s")
         pending = self.state.residual_s + dt
         ticks = math.floor(pending / TICK_S + 1e-9)
-        for _ in range(ticks):
-            self._tick()
+        if self.state.speed_mode:
+            # Nothing to do between ticks: the world runs them in one call, the same numbers.
+            if ticks:
+                self.world.step(TICK_S, ticks)
+        else:
+            for _ in range(ticks):
+                self._tick()
         residual = max(0.0, pending - ticks * TICK_S)
         if residual != self.state.residual_s:  # a control period of whole ticks leaves it at 0
             self.state = replace(self.state, residual_s=residual)

@@ -219,51 +219,74 @@ class World:
         lim = float(self.model.max_speed)
         self._target = (max(-lim, min(lim, float(left))), max(-lim, min(lim, float(right))))
 
-    def step(self, dt: float) -> None:
+    def step(self, dt: float, times: int = 1) -> None:
+        """Run dt seconds, `times` times over: the same numbers as `times` calls of
+        `step(dt)`, bit for bit (each call's encoder chord, speed and clock sum), with the
+        per-call set-up done once (the firmware's 10 ms ticks cost more in set-up than in
+        physics)."""
         if not dt >= 0.0:
             raise ValueError(f"step dt must be >= 0 s, got {dt!r}")
-        self._pending += dt
-        n = int((self._pending + 1e-9) // self.physics_dt)
-        if n == 0:
-            return
         dt_phys = self.physics_dt
-        self._pending = max(0.0, self._pending - n * dt_phys)
+        counts: list[int] = []  # whole physics steps of each call, as each call counts them
+        pending = self._pending
+        for _ in range(times):
+            pending += dt
+            n = int((pending + 1e-9) // dt_phys)
+            if n:
+                pending = max(0.0, pending - n * dt_phys)
+                counts.append(n)
+        self._pending = pending
+        if not counts:
+            return
+        total = sum(counts)
         unit, base, noise = self._motion
         if noise > 0:
-            # the same numbers as 1 + rng.uniform(-noise, noise, (n, 2)), without the array
-            factors = [1.0 + (-noise + 2.0 * noise * u) for u in self.rng.random(2 * n).tolist()]
+            # the same numbers as 1 + rng.uniform(-noise, noise, (n, 2)) per call, without the
+            # array: the generator's doubles come in the same order drawn at once or call by call
+            factors = [1.0 + (-noise + 2.0 * noise * u)
+                       for u in self.rng.random(2 * total).tolist()]
         else:
-            factors = [1.0] * (2 * n)
+            factors = [1.0] * (2 * total)
         tl, tr = self._target[0] * unit, self._target[1] * unit
         # Chipmunk directly: pymunk's property and `Space.step` wrappers cost more than the
         # physics of a step here. The wrappers' extra work (deferred adds and removes, post-step
         # callbacks) is never needed: nothing changes the space while it steps.
         c_space, c_body, c_control = self._c_space, self._c_body, self._c_control
         set_velocity, set_spin, space_step, get_angle = _CHIPMUNK_STEP
+        per_mm, half_base = self._per_mm, self._half_base
         start = chipmunk.cpBodyGetPosition(c_body)
         x0, y0 = start.x, start.y
-        a0 = a = get_angle(c_body)
-        for i in range(0, 2 * n, 2):
-            vl, vr = tl * factors[i], tr * factors[i + 1]
-            v = 0.5 * (vl + vr)
-            set_velocity(c_control, (v * math.cos(a), v * math.sin(a)))
-            set_spin(c_control, (vr - vl) / base)
-            space_step(c_space, dt_phys)
-            a = get_angle(c_body)
-        # What each wheel rolled, from the body's actual motion over the call: the chord of an
-        # arc points along the mean heading, so this is exact for steady wheel speeds.
-        end = chipmunk.cpBodyGetPosition(c_body)
-        mid = 0.5 * (a0 + a)
-        forward = (end.x - x0) * math.cos(mid) + (end.y - y0) * math.sin(mid)
-        turn = (a - a0) * self._half_base
-        start_l, start_r = self._encoder
-        enc_l = start_l + (forward - turn) * self._per_mm
-        enc_r = start_r + (forward + turn) * self._per_mm
+        a = get_angle(c_body)
+        enc_l, enc_r = self._encoder
+        start_l, start_r = enc_l, enc_r
+        clock = self.time
+        k = 0  # the first factor of this call
+        for n in counts:
+            a0 = a
+            for i in range(k, k + 2 * n, 2):
+                vl, vr = tl * factors[i], tr * factors[i + 1]
+                v = 0.5 * (vl + vr)
+                set_velocity(c_control, (v * math.cos(a), v * math.sin(a)))
+                set_spin(c_control, (vr - vl) / base)
+                space_step(c_space, dt_phys)
+                a = get_angle(c_body)
+            k += 2 * n
+            # What each wheel rolled, from the body's actual motion over the call: the chord
+            # of an arc points along the mean heading, so this is exact for steady wheel speeds.
+            end = chipmunk.cpBodyGetPosition(c_body)
+            mid = 0.5 * (a0 + a)
+            forward = (end.x - x0) * math.cos(mid) + (end.y - y0) * math.sin(mid)
+            turn = (a - a0) * half_base
+            start_l, start_r = enc_l, enc_r
+            enc_l = start_l + (forward - turn) * per_mm
+            enc_r = start_r + (forward + turn) * per_mm
+            x0, y0 = end.x, end.y
+            clock += n * dt_phys
         self._hits = None
         self._encoder = [enc_l, enc_r]
-        ticks = n * dt_phys / TICK_S
+        ticks = counts[-1] * dt_phys / TICK_S  # the speed the last call measured
         self._speed = (round((enc_l - start_l) / ticks), round((enc_r - start_r) / ticks))
-        self.time += n * dt_phys
+        self.time = clock
 
     # Contacts are counted by pymunk callbacks, called only when a contact begins or ends
     # (asking for the body's arbiters every physics step would cost more than the step).
