@@ -51,7 +51,7 @@ class Reply:
     values: tuple[Value, ...] = ()
 
     def ints(self) -> tuple[int, ...]:
-        return tuple(int(v) for v in self.values)
+        return tuple(map(int, self.values))
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
+from functools import cached_property
 
 INT32_MIN = -(2**31)
 INT32_MAX = 2**31 - 1
@@ -31,7 +32,7 @@ class CommandSpec:
     doc: str
     variadic: bool = False  # extra text fields allowed after the fixed ones (turret T)
 
-    @property
+    @cached_property  # looked up on every reply
     def reply_letter(self) -> str:
         return self.letter.lower()
 
