@@ -2,8 +2,9 @@
 
 `SimRobot` speaks the serial protocol to the same `sim_backend.firmware.Firmware` that the
 serial emulator serves: each call is encoded and validated as a command line, answered by the
-firmware and decoded as a reply line (only the port and the framer are left out), so a
-behaviour sees the same replies in process and over a pty. Time is a `SimClock`: waiting until
+firmware and decoded as a reply line (only the port and the framer are left out; a command
+line already sent once is not encoded again, as it would come out the same), so a behaviour
+sees the same replies in process and over a pty. Time is a `SimClock`: waiting until
 a deadline runs the world for exactly that long, so a control loop is reproducible from the
 world's seed.
 """

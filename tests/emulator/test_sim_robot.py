@@ -104,3 +104,17 @@ async def test_camera_frame_shape() -> None:
     frame = await SimCamera(bot.world).grab()
     assert frame.shape == (bot.model.camera.height, bot.model.camera.width, 3)
     assert frame.dtype == np.uint8
+
+
+async def test_a_remembered_command_is_still_validated_by_type() -> None:
+    # The command round trip is remembered per argument types: True must not pass as 1 (hash
+    # and == agree), and a refused command must be refused again, not remembered.
+    bot = robot(0)
+    async with bot:
+        bot._call("D", 1, 1)
+        for _ in range(2):
+            with pytest.raises(RobotError, match="integer"):
+                bot._call("D", True, 1)
+            with pytest.raises(RobotError, match="outside"):
+                bot._call("D", 128, 0)
+        assert bot.firmware.state.speed_target == (1.0, 1.0)
