@@ -278,7 +278,9 @@ class ControlLoop:
 
     async def _one_step(self, summary: LoopSummary, odometry: Odometry, t0: float) -> None:
         if self.camera is not None:
-            if self.robot.in_process and self.camera.in_process:
+            # (getattr: a duck-typed driver without the flag is one that may wait)
+            if getattr(self.robot, "in_process", False) and \
+                    getattr(self.camera, "in_process", False):
                 # Nothing to overlap, so no two tasks and a future per step; in this order, the
                 # order in which gather would run them, so the run is the same.
                 sensing = await self.robot.sense()
