@@ -87,7 +87,7 @@ class _Ints:
 
     def __init__(self, fields: tuple[Field, ...]) -> None:
         self.bounds = tuple((f.lo, f.hi) for f in fields)
-        #: the (lo, hi) all fields share (every multi-field reply of the table), else None
+        #: the (lo, hi) all fields share (N, O, H, E, D: a control step's lines), else None
         self.uniform = self.bounds[0] if len(set(self.bounds)) == 1 else None
 
     def in_range(self, values: tuple[int, ...]) -> bool:

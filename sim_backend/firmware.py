@@ -278,7 +278,7 @@ class Firmware:
             for _ in range(ticks):
                 self._tick()
         residual = max(0.0, pending - ticks * TICK_S)
-        if residual != self.state.residual_s:  # a control period of whole ticks leaves it at 0
+        if residual != self.state.residual_s:  # often not: 0 after a period of whole ticks
             self.state = replace(self.state, residual_s=residual)
         return ticks
 
