@@ -2,8 +2,9 @@
 
 `SimRobot` speaks the serial protocol to the same `sim_backend.firmware.Firmware` that the
 serial emulator serves: each call is encoded and validated as a command line, answered by the
-firmware and decoded as a reply line (only the port and the framer are left out), so a
-behaviour sees the same replies in process and over a pty. Time is a `SimClock`: waiting until
+firmware and decoded as a reply line (only the port and the framer are left out; a command
+line already sent once is not encoded again, as it would come out the same), so a behaviour
+sees the same replies in process and over a pty. Time is a `SimClock`: waiting until
 a deadline runs the world for exactly that long, so a control loop is reproducible from the
 world's seed.
 """
@@ -11,6 +12,7 @@ world's seed.
 from __future__ import annotations
 
 import asyncio
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,6 +32,7 @@ from drivers.base import (
 )
 from protocol import (
     DEFAULT_ERROR_FORMS,
+    Command,
     ErrorForms,
     ErrorReply,
     ProtocolError,
@@ -41,6 +44,16 @@ from protocol import (
 )
 from sim_backend.firmware import Firmware, FirmwareState, firmware_rng
 from sim_backend.world import World
+
+
+@functools.lru_cache(maxsize=4096, typed=True)
+def _command(letter: str, *args: Value) -> Command:
+    """The command as the firmware decodes the line the host encodes: the bytes a serial link
+    would carry, minus the framer. Encoding and decoding are pure functions of the arguments
+    (with their types: `typed`, so True is not taken for 1), so a command sent again — a
+    control step sends the same few — is the same line and decodes the same; invalid ones
+    raise every time (exceptions are not cached)."""
+    return decode_command(encode_command(letter, *args).removesuffix(b"\r"))
 
 
 class SimClock:
@@ -74,6 +87,8 @@ class SimRobot(Robot):
     even when not open (a test may read a closed robot's state).
     """
 
+    in_process = True
+
     def __init__(self, world: World, *, seed: int = 0,
                  forms: ErrorForms = DEFAULT_ERROR_FORMS) -> None:
         self.world = world
@@ -92,8 +107,7 @@ class SimRobot(Robot):
 
     def _call(self, letter: str, *args: Value) -> Reply:
         try:
-            # The bytes a serial link would carry, minus the framer (one whole line each way).
-            command = decode_command(encode_command(letter, *args).removesuffix(b"\r"))
+            command = _command(letter, *args)
         except ProtocolError as exc:
             raise RobotArgumentError(f"invalid command {letter}{args}: {exc}") from exc
         try:
@@ -148,6 +162,8 @@ class SimRobot(Robot):
 
 class SimCamera(Camera):
     """Renders the world from the robot's current pose on every `grab()`."""
+
+    in_process = True
 
     def __init__(self, world: World) -> None:
         self.world = world

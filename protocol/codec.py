@@ -2,11 +2,18 @@
 
 Host side: `encode_command` and `decode_reply`. Robot side: `decode_command` and `encode_reply`.
 Lines passed in here carry no terminator (the framer strips it); encoders add one.
+
+Each function first tries a fast path, derived from the same table (`_INT_FIELDS`): a line or
+arguments of plain in-range integers, the whole of a control step's traffic. It accepts only
+what the general path accepts and gives the same values; anything else (text fields, a wrong
+count, a space, an out-of-range value) goes through the general path, which says what is
+wrong. `tests/protocol/test_codec_fast.py` checks the two agree.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 from protocol.commands import COMMANDS, CommandSpec, Field, Kind
 from protocol.errors import (
@@ -44,7 +51,7 @@ class Reply:
     values: tuple[Value, ...] = ()
 
     def ints(self) -> tuple[int, ...]:
-        return tuple(int(v) for v in self.values)
+        return tuple(map(int, self.values))
 
 
 @dataclass(frozen=True)
@@ -62,13 +69,66 @@ class ErrorForms:
     protocol_error: str = PROTOCOL_ERROR_REPLY
     extra: tuple[str, ...] = field(default=(TURRET_UNSUPPORTED_REPLY,))
 
+    @cached_property
+    def _lines(self) -> frozenset[str]:
+        return frozenset((self.unknown_command, self.protocol_error, *self.extra))
+
     def is_error(self, line: str) -> bool:
-        return line in (self.unknown_command, self.protocol_error, *self.extra) or line.startswith(
-            "z,"
-        )
+        return line in self._lines or line.startswith("z,")
 
 
 DEFAULT_ERROR_FORMS = ErrorForms()
+
+
+class _Ints:
+    """A field list of integers only, with nothing allowed after it: the fast paths' table."""
+
+    __slots__ = ("bounds", "uniform")
+
+    def __init__(self, fields: tuple[Field, ...]) -> None:
+        self.bounds = tuple((f.lo, f.hi) for f in fields)
+        #: the (lo, hi) all fields share (N, O, H, E, D: a control step's lines), else None
+        self.uniform = self.bounds[0] if len(set(self.bounds)) == 1 else None
+
+    def in_range(self, values: tuple[int, ...]) -> bool:
+        """As many ints as fields, each within its field's range."""
+        if len(values) != len(self.bounds):
+            return False
+        if self.uniform is not None:
+            lo, hi = self.uniform
+            return lo <= min(values) and max(values) <= hi
+        return all(lo <= v <= hi for v, (lo, hi) in zip(values, self.bounds, strict=True))
+
+    def holds(self, values: tuple[object, ...]) -> bool:
+        """Plain ints (not bools, not numpy integers), in range."""
+        return set(map(type, values)) <= _INT_TYPE and self.in_range(values)  # type: ignore[arg-type]
+
+    def parse(self, parts: list[str], text: str) -> tuple[int, ...] | None:
+        """The fields as `_parse_fields` would give them when all are plain in-range decimal
+        integers; None for anything else (the general path then names the fault)."""
+        if len(parts) != len(self.bounds) or " " in text or "_" in text:
+            return None  # int() would accept padding and underscores; the protocol does not
+        try:
+            values = tuple(map(int, parts))
+        except ValueError:
+            return None
+        return values if self.in_range(values) else None
+
+
+_INT_TYPE = {int}
+
+
+def _ints(fields: tuple[Field, ...], variadic: bool) -> _Ints | None:
+    if variadic or any(f.kind is not Kind.INT for f in fields):
+        return None
+    return _Ints(fields)
+
+
+#: letter → (its arguments, its reply) where a fast path can decide, else None
+_INT_FIELDS: dict[str, tuple[_Ints | None, _Ints | None]] = {
+    letter: (_ints(spec.args, spec.variadic), _ints(spec.reply, spec.variadic))
+    for letter, spec in COMMANDS.items()
+}
 
 
 def _check(spec_field: Field, value: Value, raw: bytes, error: type[ProtocolError]) -> Value:
@@ -125,6 +185,9 @@ def _text_of(line: bytes, error: type[ProtocolError]) -> str:
 
 def encode_command(letter: str, *args: Value) -> bytes:
     """Validate against the table and encode, ending with CR (what the robot expects)."""
+    fast = _INT_FIELDS.get(letter)
+    if fast is not None and fast[0] is not None and fast[0].holds(args):
+        return ",".join([letter, *map(str, args)]).encode("ascii") + b"\r"
     spec = COMMANDS.get(letter)
     if spec is None:
         raise UnknownCommand(f"unknown command letter {letter!r}", letter.encode(errors="replace"))
@@ -148,6 +211,11 @@ def decode_reply(letter: str, line: bytes,
     parts = text.split(",")
     if parts[0] != spec.reply_letter:
         raise MalformedReply(f"reply to {letter} must start with {spec.reply_letter!r}", line)
+    fast_reply = _INT_FIELDS[letter][1]
+    if fast_reply is not None:
+        ints = fast_reply.parse(parts[1:], text)
+        if ints is not None:
+            return Reply(letter, ints)
     values = _parse_fields(parts[1:], spec.reply, spec.variadic, line, MalformedReply,
                            f"reply {spec.reply_letter}")
     return Reply(letter, values)
@@ -166,6 +234,11 @@ def decode_command(line: bytes) -> Command:
     spec = COMMANDS.get(letter)
     if spec is None:
         raise UnknownCommand(f"unknown command letter {letter!r}", line)
+    fast_args = _INT_FIELDS[letter][0]
+    if fast_args is not None:
+        ints = fast_args.parse(parts[1:], text)
+        if ints is not None:
+            return Command(letter, ints)
     args = _parse_fields(parts[1:], spec.args, spec.variadic, line, MalformedCommand,
                          f"command {letter}")
     return Command(letter, args)
@@ -174,6 +247,9 @@ def decode_command(line: bytes) -> Command:
 def encode_reply(letter: str, *values: Value) -> bytes:
     """Encode the reply to command `letter`, validated against the table, ending CRLF."""
     spec = COMMANDS[letter]
+    fast_reply = _INT_FIELDS[letter][1]
+    if fast_reply is not None and fast_reply.holds(values):
+        return ",".join([spec.reply_letter, *map(str, values)]).encode("ascii") + REPLY_END
     raw = ",".join([spec.reply_letter, *map(str, values)]).encode("ascii", errors="replace")
     if len(values) < len(spec.reply) or (len(values) > len(spec.reply) and not spec.variadic):
         raise WrongArity(f"reply {spec.reply_letter} has {len(spec.reply)} fields, "

@@ -57,7 +57,7 @@ class WorldLike(Protocol):
 
     def set_wheel_speeds(self, left: float, right: float) -> None: ...
 
-    def step(self, dt: float) -> None: ...
+    def step(self, dt: float, times: int = 1) -> None: ...
 
     def proximity(self) -> npt.NDArray[np.integer[Any]]: ...
 
@@ -242,8 +242,11 @@ class Firmware:
         return encode_error(TURRET_UNSUPPORTED_REPLY)
 
     def _speed_mode(self, left: float, right: float) -> None:
-        self.state = replace(self.state, speed_mode=True, speed_target=(left, right),
-                             command_speed=(left, right))
+        st = self.state
+        # A behaviour repeats its command for many steps: then there is nothing to replace.
+        if not (st.speed_mode and st.speed_target == (left, right) == st.command_speed):
+            self.state = replace(st, speed_mode=True, speed_target=(left, right),
+                                 command_speed=(left, right))
         self.world.set_wheel_speeds(left, right)
 
     def _sensor(self, key: str, read: Any) -> tuple[int, ...]:
@@ -252,7 +255,10 @@ class Firmware:
         cached = self.state.sensor_cache.get(key)
         if cached is not None and cached[0] == slot:
             return cached[1]
-        values = tuple(int(v) for v in read())
+        raw = read()
+        # An integer array's tolist() gives the Python ints int(v) would, in one call.
+        values = tuple(raw.tolist()) if isinstance(raw, np.ndarray) and raw.dtype.kind in "iu" \
+            else tuple(int(v) for v in raw)
         self.state.sensor_cache[key] = (slot, values)
         return values
 
@@ -264,9 +270,16 @@ class Firmware:
             raise ValueError(f"cannot advance by a negative time {dt} s")
         pending = self.state.residual_s + dt
         ticks = math.floor(pending / TICK_S + 1e-9)
-        for _ in range(ticks):
-            self._tick()
-        self.state = replace(self.state, residual_s=max(0.0, pending - ticks * TICK_S))
+        if self.state.speed_mode:
+            # Nothing to do between ticks: the world runs them in one call, the same numbers.
+            if ticks:
+                self.world.step(TICK_S, ticks)
+        else:
+            for _ in range(ticks):
+                self._tick()
+        residual = max(0.0, pending - ticks * TICK_S)
+        if residual != self.state.residual_s:  # often not: 0 after a period of whole ticks
+            self.state = replace(self.state, residual_s=residual)
         return ticks
 
     def _tick(self) -> None:
