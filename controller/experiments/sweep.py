@@ -188,8 +188,9 @@ def run_sweep(spec: Spec, out: Path, address: str | None = None, num_cpus: int |
               progress: Progress | None = None, runner: Runner | None = None) -> Outcome:
     """Run what is missing of `spec` on Ray, keep each result in `out/runs/`, then write the
     table and figures. `runner(kind, params, seed) -> metrics` replaces the real runs (tests).
-    An interrupt (Ctrl-C, or a signal raised as an exception) cancels the tasks still queued,
-    writes the table of what is finished and propagates."""
+    An interrupt (Ctrl-C, or a signal raised as an exception) writes the table of what is
+    finished and propagates: a local Ray stops with its workers; on a cluster the runs not
+    yet finished are cancelled."""
     from controller.experiments.sweep_table import write_table
     from controller.files import write_json_atomic
 
@@ -235,8 +236,16 @@ def run_sweep(spec: Spec, out: Path, address: str | None = None, num_cpus: int |
                         if progress is not None:
                             progress(len(done), total, f"{what} ({result['seconds']:.1f} s)")
                 except BaseException:
-                    for ref in pending:  # queued and running tasks: nobody will read them
-                        ray.cancel(ref, force=True)
+                    # A local Ray's workers end with it (`ray_session`); a cluster's queued
+                    # runs are cancelled. Never `force`, and never a task that is already
+                    # done: Ray 2.6x's driver aborts on cancelling a task as it completes
+                    # ("Tried to complete task that was not pending", task_manager.cc), and
+                    # that took a whole test session down with it.
+                    if address is not None:
+                        _, waiting = ray.wait(list(pending), num_returns=len(pending),
+                                              timeout=0)
+                        for ref in waiting:
+                            ray.cancel(ref)
                     raise
     finally:
         outcome.table = write_table(out, spec, list(done.values()))
