@@ -7,11 +7,16 @@ this module takes the folder off the path again.
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from sim_backend.world import World
 
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
@@ -30,3 +35,32 @@ def machine() -> str:
         pass
     return (f"{platform.platform()}, {cpu}, {os.cpu_count()} cores, Python "
             f"{platform.python_version()}, {time.strftime('%Y-%m-%d %H:%M %Z')}")
+
+
+def wander(world: World, steps: int, camera: bool = True) -> None:
+    """The simulator benchmarks' control step, `steps` times: a wandering drive, the 50 ms
+    control period, every sensor read (the camera unless told otherwise)."""
+    for i in range(steps):
+        world.set_wheel_speeds(60 + 30 * math.sin(i / 9), 60 - 30 * math.cos(i / 7))
+        world.step(0.05)
+        world.proximity()
+        world.ambient()
+        world.encoders()
+        world.measured_speed()
+        world.colour_range()
+        if camera:
+            world.camera()
+
+
+def mean_ci_cell(values: list[float]) -> str:
+    """A table cell: the mean and its 95 % t-interval over seeds ("–" for none, the value
+    alone for one)."""
+    from controller.rl.stats import mean_ci95
+
+    if not values:
+        return "–"
+    if len(values) == 1:
+        return f"{values[0]:.3g}"
+    s = mean_ci95(values)
+    lo, hi = s["ci95"]  # type: ignore[misc]
+    return f"{s['mean']:.3g} [{lo:.3g}, {hi:.3g}]"

@@ -26,7 +26,6 @@ import argparse
 import asyncio
 import cProfile
 import json
-import math
 import os
 import pstats
 import time
@@ -84,15 +83,7 @@ def bare_simulator(seed: int, steps: int) -> tuple[float, float]:
     """`bench/sim.py`'s control steps per CPU second and per wall-clock second."""
     world = World(load_arena(ARENA), seed=seed)
     start, cpu = time.perf_counter(), time.process_time()
-    for i in range(steps):
-        world.set_wheel_speeds(60 + 30 * math.sin(i / 9), 60 - 30 * math.cos(i / 7))
-        world.step(0.05)
-        world.proximity()
-        world.ambient()
-        world.encoders()
-        world.measured_speed()
-        world.colour_range()
-        world.camera()
+    _bench.wander(world, steps)
     return steps / (time.process_time() - cpu), steps / (time.perf_counter() - start)
 
 

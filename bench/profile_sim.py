@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import math
 import os
 import pstats
 
@@ -18,20 +17,6 @@ import _bench
 
 from sim_backend.arena import load_arena
 from sim_backend.world import World
-
-
-def control_steps(world: World, steps: int, camera: bool) -> None:
-    """bench/sim.py's loop: a wandering drive, every sensor read each step."""
-    for i in range(steps):
-        world.set_wheel_speeds(60 + 30 * math.sin(i / 9), 60 - 30 * math.cos(i / 7))
-        world.step(0.05)
-        world.proximity()
-        world.ambient()
-        world.encoders()
-        world.measured_speed()
-        world.colour_range()
-        if camera:
-            world.camera()
 
 
 def main() -> None:
@@ -43,10 +28,10 @@ def main() -> None:
     args = ap.parse_args()
     print(f"# machine: {_bench.machine()}, load average {os.getloadavg()}")
     world = World(load_arena(args.arena), seed=0)
-    control_steps(world, 50, not args.no_camera)  # warm-up: caches, compiled kernels
+    _bench.wander(world, 50, not args.no_camera)  # warm-up: caches, compiled kernels
     prof = cProfile.Profile()
     prof.enable()
-    control_steps(world, args.steps, not args.no_camera)
+    _bench.wander(world, args.steps, not args.no_camera)
     prof.disable()
     stats = pstats.Stats(prof)
     for key in ("tottime", "cumulative"):

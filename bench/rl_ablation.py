@@ -41,7 +41,6 @@ import numpy as np
 from controller.experiments.rl import sim_session
 from controller.experiments.rl_baselines import evaluate_controller
 from controller.rl.config import CHAPTER_CHANGES, RLConfig
-from controller.rl.stats import mean_ci95
 from sim_backend.arena import load_arena
 
 METRICS = ("collisions_per_1000", "collisions_per_1000_world", "near_red_fraction",
@@ -132,16 +131,6 @@ def write_variant_figures(folder: Path, variants: list[str], arenas: list[str],
     return written
 
 
-def _fmt(values: list[float]) -> str:
-    if not values:
-        return "–"
-    if len(values) == 1:
-        return f"{values[0]:.3g}"
-    s = mean_ci95(values)
-    lo, hi = s["ci95"]  # type: ignore[misc]
-    return f"{s['mean']:.3g} [{lo:.3g}, {hi:.3g}]"
-
-
 def table(path: Path) -> str:
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
@@ -153,7 +142,7 @@ def table(path: Path) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for (arena, variant), rs in sorted(groups.items(),
                                        key=lambda g: (g[0][0], order.get(g[0][1], 99))):
-        cells = [_fmt([r["metrics"][k] for r in rs if r["metrics"][k] is not None])
+        cells = [_bench.mean_ci_cell([r["metrics"][k] for r in rs if r["metrics"][k] is not None])
                  for k in METRICS]
         seeds = ",".join(str(r["seed"]) for r in sorted(rs, key=lambda r: r["seed"]))
         sizes = (f"{np.mean([r['gaussians_c'] for r in rs]):.0f} / "

@@ -41,16 +41,7 @@ def control_steps(world: World, steps: int, camera: bool) -> tuple[float, float]
     """Lock-step control steps per CPU second and per wall-clock second: a wandering drive,
     every sensor read each step."""
     start, cpu = time.perf_counter(), time.process_time()
-    for i in range(steps):
-        world.set_wheel_speeds(60 + 30 * math.sin(i / 9), 60 - 30 * math.cos(i / 7))
-        world.step(0.05)
-        world.proximity()
-        world.ambient()
-        world.encoders()
-        world.measured_speed()
-        world.colour_range()
-        if camera:
-            world.camera()
+    _bench.wander(world, steps, camera)
     return steps / (time.process_time() - cpu), steps / (time.perf_counter() - start)
 
 
