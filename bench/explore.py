@@ -29,6 +29,7 @@ import json
 import os
 import pstats
 import time
+from unittest import mock
 
 import _bench
 import numpy as np
@@ -70,12 +71,10 @@ def exploration(seed: int, bps: int, reference: bool = False) -> tuple[int, floa
     """(control steps, CPU s, wall s) of `bps` branching points of random exploration; with
     `reference`, on the numpy reference paths of the simulator and of the camera features."""
     start, cpu = time.perf_counter(), time.process_time()
-    loop.extract_features = features.extract_features_reference if reference else \
-        features.extract_features
-    try:
+    # The loop binds the name at import, so that is where the paths are switched.
+    extract = features.extract_features_reference if reference else features.extract_features
+    with mock.patch.object(loop, "extract_features", extract):
         steps = asyncio.run(_explore(seed, bps, reference))
-    finally:
-        loop.extract_features = features.extract_features
     return steps, time.process_time() - cpu, time.perf_counter() - start
 
 

@@ -33,7 +33,7 @@ assert _SPEC is not None and _SPEC.loader is not None
 explore = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(explore)
 
-TOTALS: collections.Counter[str] = collections.Counter()
+TOTALS: collections.defaultdict[str, float] = collections.defaultdict(float)
 
 #: (owner, attribute, label): the label's indent says which piece it runs inside
 PIECES: list[tuple[Any, str, str]] = [
