@@ -93,6 +93,7 @@ def train_baseline(algo: Algorithm, env: KheperaRLEnv, steps: int, seed: int,
         raise BaselineError(f"training needs at least one step, got {steps}")
     cls = _algorithm_class(algo)
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
 
     class Progress(BaseCallback):
         def _on_step(self) -> bool:
@@ -104,6 +105,8 @@ def train_baseline(algo: Algorithm, env: KheperaRLEnv, steps: int, seed: int,
     # a copy: SB3 keeps (and may extend) the policy_kwargs dict it is given
     model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0,
                 **copy.deepcopy(HYPERPARAMETERS[algo]))
+    # SB3's own silent logger still makes an empty /tmp/SB3-<date> folder per run
+    model.set_logger(Logger(folder=None, output_formats=[]))
     model.learn(total_timesteps=steps, callback=Progress(), progress_bar=False)
     return BaselineResult(model, algo, steps, seed, time.perf_counter() - t0)
 

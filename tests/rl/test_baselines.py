@@ -46,9 +46,13 @@ def test_training_is_seeded() -> None:
 
 
 @pytest.mark.parametrize("algo", ["dqn", "ppo"])
-def test_a_saved_model_loads_and_acts_alike(tmp_path: Path, algo: str) -> None:
+def test_a_saved_model_loads_and_acts_alike(tmp_path: Path, algo: str,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    logs = tmp_path / "sb3-logs"  # where SB3's default logger would make its folder
+    monkeypatch.setenv("SB3_LOGDIR", str(logs))
     path = tmp_path / f"{algo}.zip"
     meta = baseline_train(path, algo, "e1", 520, seed=3, max_steps=100)
+    assert not logs.exists()
     model, header = load_baseline(path)
     assert header["algo"] == algo and header["metadata"]["arena"] == "e1"
     assert meta["seconds"] > 0 and header["steps"] == 520
