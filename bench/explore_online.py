@@ -44,7 +44,7 @@ from controller.efsm.evaluation.heldout import (
 from controller.efsm.evaluation.world import outcome_counts, world_scores
 from controller.efsm.explore.online import Learner, OnlineConfig, explore_online
 from controller.efsm.explore.policies import POLICIES, Situation, make_policy
-from controller.efsm.explore.prequential import StoppingRule
+from controller.efsm.explore.prequential import RULE_TESTS, StoppingRule
 from controller.efsm.explore.run import dataset_meta
 from controller.efsm.explore.synthetic import GraphAgent
 from controller.efsm.figures import draw_online
@@ -197,6 +197,9 @@ def main() -> None:
                     help="coverage condition: tries of each decision in every situation seen "
                     "--cover-seen times")
     ap.add_argument("--cover-seen", type=int, default=StoppingRule().cover_seen)
+    ap.add_argument("--test", choices=RULE_TESTS, default=StoppingRule().test,
+                    help="the rule's test: a clean window, or an error rate that stopped falling")
+    ap.add_argument("--plateau-z", type=float, default=StoppingRule().plateau_z)
     ap.add_argument("--no-stop", action="store_true", help="explore to --max-bps (tuning)")
     ap.add_argument("--checkpoints", type=int, default=0, help="score the model every N BPs")
     ap.add_argument("--figure", type=Path, default=None)
@@ -217,7 +220,8 @@ def main() -> None:
     print(f"# machine: {_bench.machine()} (shared: other jobs were running)")
     rule = StoppingRule(window=args.max_bps + 1 if args.no_stop else args.window,
                         max_bps=args.max_bps, cover_seen=args.cover_seen,
-                        cover_tries=0 if args.no_stop else args.cover_tries)
+                        cover_tries=0 if args.no_stop else args.cover_tries, test=args.test,
+                        plateau_z=args.plateau_z)
     print(f"# rule: {json.dumps(rule.as_dict())}, training: {OnlineConfig()}")
     held = HeldOutSet()
     runs = []

@@ -82,6 +82,49 @@ def test_rule_respects_the_ceiling_and_the_minimum() -> None:
         (70, "budget")
 
 
+def falling_then_flat(n: int) -> list[list[int | None]]:
+    """Horizon k resolves from BP 10 + k; of its resolved predictions i = 0, 1, ... the first 20
+    are wrong, after them every fifth (i % 5 == 0): a map that learns, then an error rate of
+    0.2 that no map can beat (a world with several outcomes per decision)."""
+    def wrong(i: int) -> int:
+        return int(i < 20 or i % 5 == 0)
+    return [[wrong(t - 10 - k) if t >= 10 + k else None for k in range(1, 6)]
+            for t in range(n)]
+
+
+def test_plateau_rule_stops_when_the_error_rate_stops_falling() -> None:
+    rows = falling_then_flat(200)
+    # windows of 20, z = 1. With 40 + j resolved, the window before holds (20 − j) of the
+    # first errors plus the every-fifth ones among i = 20..19 + j, the last window 4 (0.2);
+    # flat when (before − 0.2) ≤ sqrt(p(1 − p) · 2/20) for the pooled p: j = 17: 0.35 − 0.2 =
+    # 0.15 > 0.141, j = 18: 0.30 − 0.2 = 0.10 ≤ 0.137. Horizon 5 has 58 resolved (j = 18) at
+    # BP 72 (15 + 57), when horizons 1–4 (59–62 resolved) are flat too: stop after BP 73.
+    plateau = StoppingRule(window=20, test="plateau", max_bps=500)
+    assert first_stop(rows, plateau) == (73, "rule")
+    # the clean test never sees 20 right in a row, and the plateau test does not look at
+    # the squared error
+    assert first_stop(rows, StoppingRule(window=20, max_bps=150)) == (150, "budget")
+    assert first_stop(rows, plateau, sq=0.5) == (73, "rule")
+    # a stricter z waits for the windows to differ less: j = 19 gives 0.25 − 0.2 = 0.05
+    # (se 0.132), so z = 0.4 (0.053) stops one BP later, z = 0 only at equal rates (j = 20)
+    assert first_stop(rows, replace(plateau, plateau_z=0.4)) == (74, "rule")
+    assert first_stop(rows, replace(plateau, plateau_z=0.0)) == (75, "rule")
+
+
+def test_plateau_rule_needs_two_full_windows_and_keeps_the_clean_test() -> None:
+    every_fifth: list[list[int | None]] = [[int(t % 5 == 0)] * 5 for t in range(40)]
+    plateau = StoppingRule(window=20, test="plateau")
+    assert first_stop(every_fifth[:39], plateau) is None  # 39 resolved: one window and 19
+    assert first_stop(every_fifth, plateau) == (40, "rule")  # two of 4 errors each
+    # a clean window still stops it, as early as the clean test alone would
+    assert first_stop(resolved(60), plateau) == first_stop(resolved(60),
+                                                           StoppingRule(window=20)) == (35, "rule")
+    with pytest.raises(ValueError, match="stopping test 'flat'"):
+        StoppingRule(test="flat")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="bad stopping rule"):
+        StoppingRule(test="plateau", plateau_z=-1.0)
+
+
 def test_prequential_scores_the_prediction_of_the_program_taken() -> None:
     """Every program predicts blue reached except the one actually taken: zero error."""
     taken = [1, 0, 1, 1, 0, 0, 1, 0, 1, 1]

@@ -21,6 +21,14 @@ policy chooses which programs are tested, so this is a guide, not a guarantee: w
 window = 60 (p ≥ 0.05 at 5 %) and `balanced` decisions, fresh exploration seeds 1001/1007/1009
 stopped after 134/166/126 BPs with worst held-out accuracies 0.93/0.97/0.90 (bench/
 explore_online.py): too early, hence 100.
+
+That test asks for a deterministic world. Where one decision from one place can end at
+several places (the efsm arena's "find another": bench/RESULTS.md, issue 13, round 3), no map
+predicts every outcome and the clean run rarely comes: 3 of 5 fresh runs went to the ceiling.
+`test="plateau"` also accepts, at a horizon whose window is not clean, a map that is no longer
+getting better there: the error rate of the last `window` resolved predictions is no lower
+than that of the `window` before by more than `plateau_z` standard errors. It stops when more
+exploration of the same kind no longer pays, whatever error rate the world allows.
 """
 
 from __future__ import annotations
@@ -35,6 +43,8 @@ from controller.efsm.data.symbols import SymbolScheme
 from controller.efsm.models.forecaster import FloatArray
 
 StopReason = Literal["rule", "budget"]
+RuleTest = Literal["clean", "plateau"]
+RULE_TESTS: tuple[RuleTest, ...] = ("clean", "plateau")
 
 
 @dataclass
@@ -101,7 +111,11 @@ class StoppingRule:
     With `cover_tries` n > 0 the robot must also have covered what it has met: every situation
     (`policies.situation_key`) seen at least `cover_seen` times has had each decision tried
     at least n times — a condition on the data, not on the model's luck with the programs
-    the policy happened to test."""
+    the policy happened to test.
+
+    With `test="plateau"` a horizon also passes when its last `window` predictions' error rate
+    is not below the previous `window`'s by more than `plateau_z` standard errors (module
+    docstring), whatever its errors and squared error."""
 
     window: int = 100
     horizon: int = 5
@@ -111,12 +125,17 @@ class StoppingRule:
     max_bps: int = 600
     cover_seen: int = 2
     cover_tries: int = 0
+    test: RuleTest = "clean"
+    plateau_z: float = 1.0
 
     def __post_init__(self) -> None:
         if self.window < 1 or self.horizon < 1 or self.max_errors < 0 or self.max_mse <= 0 \
                 or self.min_bps < 0 or self.max_bps < 1 or self.cover_seen < 1 \
-                or self.cover_tries < 0:
+                or self.cover_tries < 0 or self.plateau_z < 0:
             raise ValueError(f"bad stopping rule: {self}")
+        if self.test not in RULE_TESTS:
+            raise ValueError(f"stopping test {self.test!r}: expected one of "
+                             f"{', '.join(RULE_TESTS)}")
 
     def covered(self, tried: Mapping[Any, Sequence[int]] | None) -> bool:
         """The coverage condition on `tried` (situation → tries of decision 0 and 1)."""
@@ -135,13 +154,28 @@ class StoppingRule:
         for k in range(self.horizon):
             errs = [(e, q) for e, q in zip(
                 (row[k] for row in curve.errors), (row[k] for row in curve.squared),
-                strict=True) if e is not None]
-            last = errs[-self.window:]
-            if len(last) < self.window or sum(e for e, _ in last) > self.max_errors:
-                return False
-            if float(np.mean([q for _, q in last])) > self.max_mse:
+                strict=True) if e is not None and q is not None]
+            if not self._clean(errs) and not (
+                    self.test == "plateau" and self._flat([e for e, _ in errs])):
                 return False
         return True
+
+    def _clean(self, resolved: Sequence[tuple[int, float]]) -> bool:
+        last = resolved[-self.window:]
+        return len(last) == self.window and sum(e for e, _ in last) <= self.max_errors \
+            and float(np.mean([q for _, q in last])) <= self.max_mse
+
+    def _flat(self, errors: Sequence[int]) -> bool:
+        """No sign that the error rate is still falling: the last window's rate against the
+        window before, two-proportion standard error from their pooled rate."""
+        if len(errors) < 2 * self.window:
+            return False
+        recent = float(np.mean(errors[-self.window:]))
+        before = float(np.mean(errors[-2 * self.window:-self.window]))
+        pooled = (recent + before) / 2
+        # a floor keeps two error-free windows (pooled 0) from needing an exact tie
+        se = float(np.sqrt(max(pooled * (1 - pooled), 1e-4) * 2 / self.window))
+        return before - recent <= self.plateau_z * se
 
     def check(self, curve: Prequential, tried: Mapping[Any, Sequence[int]] | None = None
               ) -> StopReason | None:
@@ -157,4 +191,5 @@ class StoppingRule:
     def as_dict(self) -> dict[str, Any]:
         return {"window": self.window, "horizon": self.horizon, "max_errors": self.max_errors,
                 "max_mse": self.max_mse, "min_bps": self.min_bps, "max_bps": self.max_bps,
-                "cover_seen": self.cover_seen, "cover_tries": self.cover_tries}
+                "cover_seen": self.cover_seen, "cover_tries": self.cover_tries,
+                "test": self.test, "plateau_z": self.plateau_z}
