@@ -3,9 +3,9 @@
 `bench/explore_online.py` writes each run's prequential symbol errors (per BP and horizon)
 into its JSON lines. Nothing a run does before it stops depends on the rule (the rule only
 ends it), so the BP another rule would have stopped at is read off the recorded curve of a run
-that went on at least that far. The squared errors are not recorded: the clean test's MSE condition is
-taken as met (the rule may stop later than shown, never earlier), and the plateau test does not
-use it. A rule that would stop after the recorded run ended prints "-".
+that went on at least that far. The squared errors are not recorded: the clean test's MSE
+condition is taken as met (the rule may stop later than shown, never earlier), and the
+plateau test does not use it. A rule that would stop after the recorded run ended prints "-".
 
 Run: .venv/bin/python bench/stopping_replay.py RUNS.jsonl [...] [--windows 50 100] [--z 1.0]
 One line per run and rule, a JSON summary last.
