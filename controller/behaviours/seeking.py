@@ -35,9 +35,10 @@ def _spin(model: RobotModel, rad_s: float) -> WheelCommand:
 
 class Approach(Behaviour):
     """Steer to the colour's centroid; stop and report done once it fills `reached` of the frame.
-    While the colour is out of sight it turns left on the spot to look for it. An obstacle
-    closer than `avoid_mm` to a forward sensor hands the wheels to Braitenberg avoidance (the
-    target is still far when it is reached, so what the IR sees is in the way)."""
+    While the colour is out of sight it turns left on the spot to look for it, whatever the IR
+    sees. In sight, an obstacle closer than `avoid_mm` to a forward sensor hands the wheels to
+    Braitenberg avoidance (the target is still far when it is reached, so what the IR sees is
+    in the way)."""
 
     name = "approach"
 
@@ -72,13 +73,16 @@ class Approach(Behaviour):
         if self._reached or blob.fraction >= self.reached:
             self._reached = True
             return STOP
+        if blob.fraction < self.visible:
+            # Before avoidance: turning on the spot cannot hit anything, and avoiding an
+            # obstacle that is the target itself, out of view beside the robot, kept the robot
+            # circling it for the whole segment (efsm arena, held-out seed 5010).
+            return _spin(self.model, self.search)
         ahead = self.ir.nearest_ahead(obs.proximity)
         side = self.ir.nearest_side(obs.proximity)
         if (ahead is not None and ahead < self.avoid_mm) or \
                 (side is not None and side < 0.4 * self.avoid_mm):
             return self.avoid.step(obs)
-        if blob.fraction < self.visible:
-            return _spin(self.model, self.search)
         turn = self.gain * blob.cx  # cx > 0: object on the right, turn clockwise
         speed = self.cruise * max(0.0, 1.0 - abs(blob.cx))
         half = turn * self.model.wheel_base_mm / 2.0

@@ -111,6 +111,17 @@ async def test_approach_reaches_the_red_object(seed: int, pose: tuple[float, ...
     assert world.collisions == 0
 
 
+async def test_approach_turns_to_a_target_beside_it_instead_of_circling_it() -> None:
+    """Blue (400, 780) 84 mm from the robot's centre, 90° to its left: out of the camera's 60°,
+    in the left IR sensors' range. Avoiding it kept the robot circling it out of view."""
+    bearing = math.atan2(780.0 - 731.0, 400.0 - 468.0)
+    world, track, behaviour = await drive("efsm", "approach-blue", 400, 0,
+                                          (468.0, 731.0, bearing - math.pi / 2), camera=True)
+    assert behaviour.done and track.phases[-1] == "reached"
+    assert path_length(track.poses) < 20  # turned on the spot
+    assert world.collisions == 0
+
+
 # Near red (the first landmark of the EFSM room); the other two are green and blue.
 FIND_ANOTHER_STARTS = [(0, (620.0, 220.0, 0.0)), (1, (980.0, 220.0, math.pi))]
 
