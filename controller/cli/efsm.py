@@ -47,6 +47,9 @@ def explore_cmd(
         min=1, help="ceiling on BPs for the stopping rule")] = 600,
     policy: Annotated[str, typer.Option(help="decisions: random | balanced | directed | uncertain")
                       ] = "balanced",
+    stop_test: Annotated[str | None, typer.Option(
+        help="the stopping rule's test: plateau (100 clean predictions in a row, or an error "
+        "rate that stopped falling; the default) | clean (only the former)")] = None,
     seed: Annotated[int, typer.Option()] = 0,
     view: Annotated[str | None, typer.Option(help=VIEW_HELP)] = None,
     regime: Annotated[str, typer.Option(help=REGIME_HELP)] = "default",
@@ -71,7 +74,8 @@ def explore_cmd(
 
     data = run_async(explore_run(out, branching_points, seed, arena=arena, port=port,
                                  camera=camera, speed=speed, progress=True, policy=policy,
-                                 max_branching_points=max_branching_points, view=view))
+                                 max_branching_points=max_branching_points, view=view,
+                                 stop_test=stop_test))
     typer.echo(f"wrote {len(data)} branching points to {out} (stopped by "
                f"{data.meta.stopped_by})")
 

@@ -124,23 +124,34 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
                       arena: str | None = None, port: str | None = None,
                       camera: str | None = None, speed: float = 1.0, progress: bool = False,
                       policy: str = "balanced", max_branching_points: int = 600,
-                      view: str | None = None, camera_noise: float | None = None
-                      ) -> EfsmDataset:
+                      view: str | None = None, camera_noise: float | None = None,
+                      stop_test: str | None = None) -> EfsmDataset:
     """Explore with on-line training (`controller.efsm.explore.online`), in the simulated
     `arena` or on the robot at `port` with its `camera` (training then runs in a worker
     process); the dataset is rewritten to `out` after every BP. `branching_points` None: until
     the stopping rule says stop, at most `max_branching_points`; a number: the chapter's
     fixed budget. Decisions by `policy` (random | balanced | directed | uncertain), seeded by
     `seed`. `view` HOST:PORT serves the live page (`controller.view`). `camera_noise`: the
-    simulated camera's σ (None: the preset's)."""
+    simulated camera's σ (None: the preset's). `stop_test`: the rule's test, clean | plateau
+    (`controller.efsm.explore.prequential`; None: `DEFAULT_STOP_TEST`)."""
     check_output_path(out)
     from controller.efsm.data.symbols import SymbolScheme
-    from controller.efsm.explore.online import Learner, OnlineConfig, explore_online, rule_for
+    from controller.efsm.explore.online import (
+        DEFAULT_STOP_TEST,
+        Learner,
+        OnlineConfig,
+        explore_online,
+        rule_for,
+    )
     from controller.efsm.explore.policies import POLICIES, make_policy
+    from controller.efsm.explore.prequential import RULE_TESTS
     from controller.efsm.explore.run import dataset_meta
 
     if policy not in POLICIES:
         raise InputError(f"--policy {policy!r}: expected one of {', '.join(POLICIES)}")
+    test = next((t for t in RULE_TESTS if t == (stop_test or DEFAULT_STOP_TEST)), None)
+    if test is None:
+        raise InputError(f"--stop-test {stop_test!r}: expected one of {', '.join(RULE_TESTS)}")
     agent, labeller, source = exploration_rig(arena, port, camera, speed, seed,
                                                camera_noise)
     meta = dataset_meta(agent, source, seed)
@@ -155,7 +166,7 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
     async with live or contextlib.nullcontext(), agent:
         result = await explore_online(
             agent, chosen, meta,
-            rule_for(branching_points, max_branching_points),
+            rule_for(branching_points, max_branching_points, test),
             Learner(OnlineConfig(seed=seed), background=port is not None), out=out,
             labeller=labeller)
     return result.data

@@ -3,14 +3,23 @@ training on a known machine, determinism, and rounds that do not block the event
 
 import asyncio
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
+from controller.cli import app
 from controller.efsm.data.dataset import DatasetMeta
 from controller.efsm.data.symbols import SymbolScheme
 from controller.efsm.evaluation.evaluate import horizon_metrics
-from controller.efsm.explore.online import Learner, OnlineConfig, explore_online
+from controller.efsm.explore.online import (
+    DEFAULT_STOP_TEST,
+    Learner,
+    OnlineConfig,
+    explore_online,
+    rule_for,
+)
 from controller.efsm.explore.policies import (
     BalancedPolicy,
     Situation,
@@ -123,6 +132,18 @@ def test_plateau_rule_needs_two_full_windows_and_keeps_the_clean_test() -> None:
         StoppingRule(test="flat")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="bad stopping rule"):
         StoppingRule(test="plateau", plateau_z=-1.0)
+
+
+def test_rule_for_defaults_to_the_plateau_test_and_keeps_fixed_budgets_fixed(
+        tmp_path: Path) -> None:
+    assert rule_for(None).test == DEFAULT_STOP_TEST == "plateau"
+    assert rule_for(None, 300, "clean") == StoppingRule(max_bps=300)
+    fixed = rule_for(101, test="plateau")  # the chapter's budget: never stopped early
+    assert first_stop([[0] * 5 for _ in range(101)], fixed) == (101, "budget")
+    res = CliRunner().invoke(app, ["efsm", "explore", "--arena", "efsm", "--stop-test", "flat",
+                                   "--out", str(tmp_path / "d.json")])
+    assert res.exit_code == 2 and "--stop-test 'flat'" in res.output
+    assert not (tmp_path / "d.json").exists()
 
 
 def test_prequential_scores_the_prediction_of_the_program_taken() -> None:

@@ -32,7 +32,7 @@ from controller.efsm.data.dataset import BranchingPoint, DatasetMeta, EfsmDatase
 from controller.efsm.data.symbols import SymbolScheme
 from controller.efsm.explore.agent import BPEvent
 from controller.efsm.explore.policies import Policy, Situation, situation_tries
-from controller.efsm.explore.prequential import Prequential, StoppingRule, StopReason
+from controller.efsm.explore.prequential import Prequential, RuleTest, StoppingRule, StopReason
 from controller.efsm.explore.run import Labeller
 from controller.efsm.models.elman import ElmanNet
 from controller.efsm.models.ensemble import member_rollouts
@@ -250,11 +250,18 @@ COVER_MEMORY = 2
 DEFAULT_POLICY = "balanced"
 
 
-def rule_for(branching_points: int | None, max_branching_points: int = 600) -> StoppingRule:
-    """The default stopping rule with its ceiling, or the chapter's fixed budget of
-    `branching_points` (the rule then never fires: stopped_by is "budget")."""
+#: The stopping test `khepera efsm explore` and the demo use unless told otherwise: the clean
+#: window alone went to the 600-BP ceiling on 3 of 5 fresh seeds of the efsm arena, whose
+#: "find another" has several outcomes (bench/RESULTS.md, issue 13, round 4).
+DEFAULT_STOP_TEST: RuleTest = "plateau"
+
+
+def rule_for(branching_points: int | None, max_branching_points: int = 600,
+             test: RuleTest = DEFAULT_STOP_TEST) -> StoppingRule:
+    """The default stopping rule (with `test`) and its ceiling, or the chapter's fixed budget
+    of `branching_points` (the rule then never fires: stopped_by is "budget")."""
     if branching_points is None:
-        return StoppingRule(max_bps=max_branching_points)
+        return StoppingRule(max_bps=max_branching_points, test=test)
     if branching_points < 1:
         raise ValueError(f"branching_points must be at least 1, got {branching_points}")
     return StoppingRule(window=branching_points + 1, max_bps=branching_points)
