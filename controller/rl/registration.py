@@ -15,6 +15,8 @@ import gymnasium as gym
 from protocol.errors import KheperaError
 
 ENTRY_POINT = "controller.experiments.rl_gym:ArenaEnv"
+#: N batched simulated worlds (`gymnasium.make_vec(id, num_envs=N)`)
+VECTOR_ENTRY_POINT = "controller.experiments.rl_vector:ArenaVectorEnv"
 #: id → the shipped arena it runs in
 ARENAS = {"khepera/E1-v0": "e1", "khepera/E2-v0": "e2", "khepera/Default-v0": "default",
           "khepera/EFSM-v0": "efsm"}
@@ -28,4 +30,5 @@ def register_envs() -> None:
     """Register every id of `ARENAS` not registered yet (importing twice is harmless)."""
     for env_id, arena in ARENAS.items():
         if env_id not in gym.registry:
-            gym.register(env_id, entry_point=ENTRY_POINT, kwargs={"arena": arena})
+            gym.register(env_id, entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT,
+                         kwargs={"arena": arena})
