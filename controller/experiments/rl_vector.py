@@ -79,7 +79,8 @@ class ArenaVectorEnv(VectorEnv[Obs, npt.NDArray[np.int64], npt.NDArray[Any]]):
         self.autoreset_mode = mode
         self.metadata = {"autoreset_mode": mode, "render_modes": []}
         self.num_envs = num_envs
-        self.world = BatchWorld(arena, num_envs, model)
+        self._camera = self.config.cs_source == "camera"
+        self.world = BatchWorld(arena, num_envs, model, camera=self._camera)
         m = self.world.model
         ticks = m.control_period_s / TICK_S
         if abs(ticks - round(ticks)) > 1e-9:
@@ -88,7 +89,6 @@ class ArenaVectorEnv(VectorEnv[Obs, npt.NDArray[np.int64], npt.NDArray[Any]]):
         self._ticks = round(ticks)
         self._commands = np.array(wheel_commands(m, self.config.forward_mm,
                                                  self.config.turn_rad), dtype=np.float64)
-        self._camera = self.config.cs_source == "camera"
         self._sectors = ColourSectors(m.camera.width, m.camera.fov_deg,
                                       self.config.colour_arc_deg)
         high = np.concatenate([np.ones(8), np.full(8, CS_HIGH)]).astype(np.float32)

@@ -36,54 +36,69 @@ X, Y, THETA, VX, VY, SPIN = range(6)  # columns of the state array
 
 
 @jit
-def _push_out(state: FloatArray, n: int, nx: float, ny: float, depth: float) -> None:
-    """Move robot n out by `depth` along unit normal (nx, ny); cancel velocity into the item."""
-    state[n, X] += nx * depth
-    state[n, Y] += ny * depth
-    vn = state[n, VX] * nx + state[n, VY] * ny
-    if vn < 0.0:
-        state[n, VX] -= vn * nx
-        state[n, VY] -= vn * ny
+def _near_items(state: FloatArray, n: int, reach: float, seg: FloatArray, circ: FloatArray,
+                near_seg: IntArray, near_circ: IntArray) -> tuple[int, int]:
+    """The items within `reach` of robot n's centre: their indices into near_seg and
+    near_circ, and how many of each."""
+    ns = nc = 0
+    for k in range(seg.shape[0]):
+        px, py = state[n, X] - seg[k, 0], state[n, Y] - seg[k, 1]
+        ex, ey = seg[k, 2], seg[k, 3]
+        t = (px * ex + py * ey) / (ex * ex + ey * ey)
+        t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
+        dx, dy = px - t * ex, py - t * ey
+        if dx * dx + dy * dy < reach * reach:
+            near_seg[ns] = k
+            ns += 1
+    for k in range(circ.shape[0]):
+        dx, dy = state[n, X] - circ[k, 0], state[n, Y] - circ[k, 1]
+        if dx * dx + dy * dy < (reach + circ[k, 2]) ** 2:
+            near_circ[nc] = k
+            nc += 1
+    return ns, nc
 
 
 @jit
-def _contacts(state: FloatArray, n: int, radius: float, seg: FloatArray, circ: FloatArray
-              ) -> bool:
-    """Resolve robot n against every wall segment (x1, y1, ex, ey, normal x, normal y) and
-    object disc (x, y, r); True when it touches one."""
+def _contacts(x: float, y: float, vx: float, vy: float, radius: float, seg: FloatArray,
+              circ: FloatArray, near_seg: IntArray, ns: int, near_circ: IntArray, nc: int
+              ) -> tuple[float, float, float, float, bool]:
+    """A robot at (x, y) moving at (vx, vy) against the wall segments (x1, y1, ex, ey,
+    normal x, normal y) and object discs (x, y, r) listed in near_seg[:ns], near_circ[:nc]:
+    moved out of each item it overlaps along the contact normal, its velocity into the item
+    cancelled. Returns x, y, vx, vy and whether it touches an item."""
     touching = False
-    near = radius + CONTACT_EPS
     for _ in range(CONTACT_PASSES):
         pushed = False
-        for k in range(seg.shape[0]):
-            px, py = state[n, X] - seg[k, 0], state[n, Y] - seg[k, 1]
-            ex, ey = seg[k, 2], seg[k, 3]
-            t = (px * ex + py * ey) / (ex * ex + ey * ey)
-            t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
-            dx, dy = px - t * ex, py - t * ey
+        for j in range(ns + nc):
+            if j < ns:
+                k = near_seg[j]
+                px, py = x - seg[k, 0], y - seg[k, 1]
+                ex, ey = seg[k, 2], seg[k, 3]
+                t = (px * ex + py * ey) / (ex * ex + ey * ey)
+                t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
+                dx, dy = px - t * ex, py - t * ey
+                reach, fx, fy = radius, seg[k, 4], seg[k, 5]  # centre on it: out along its normal
+            else:
+                k = near_circ[j - ns]
+                dx, dy = x - circ[k, 0], y - circ[k, 1]
+                reach, fx, fy = radius + circ[k, 2], 1.0, 0.0
             d2 = dx * dx + dy * dy
-            if d2 < near * near:  # the square root only for the few items in reach
-                d = math.sqrt(d2)
-                touching = True
-                if d > 0.0:
-                    nx, ny = dx / d, dy / d
-                else:  # centre on the segment: out along its normal
-                    nx, ny = seg[k, 4], seg[k, 5]
-                pushed |= d < radius
-                _push_out(state, n, nx, ny, max(radius - d, 0.0))
-        for k in range(circ.shape[0]):
-            dx, dy = state[n, X] - circ[k, 0], state[n, Y] - circ[k, 1]
-            reach = radius + circ[k, 2]
-            d2 = dx * dx + dy * dy
-            if d2 < (reach + CONTACT_EPS) ** 2:
-                d = math.sqrt(d2)
-                touching = True
-                nx, ny = (dx / d, dy / d) if d > 0.0 else (1.0, 0.0)
-                pushed |= d < reach
-                _push_out(state, n, nx, ny, max(reach - d, 0.0))
+            if d2 >= (reach + CONTACT_EPS) ** 2:  # the square root only for items in reach
+                continue
+            d = math.sqrt(d2)
+            touching = True
+            nx, ny = (dx / d, dy / d) if d > 0.0 else (fx, fy)
+            if d < reach:
+                pushed = True
+                x += nx * (reach - d)
+                y += ny * (reach - d)
+            vn = vx * nx + vy * ny
+            if vn < 0.0:
+                vx -= vn * nx
+                vy -= vn * ny
         if not pushed:  # nothing moved: a second pass would find the same
             break
-    return touching
+    return x, y, vx, vy, touching
 
 
 @jit
@@ -99,29 +114,49 @@ def advance(state: FloatArray, target: FloatArray, factors: FloatArray, substeps
     active (N,) bool: the worlds to run; touching (N,) bool, updated; onsets (N,) contact
     onsets, incremented."""
     noisy = factors.shape[1] > 0
+    near_seg = np.empty(seg.shape[0], dtype=np.intp)
+    near_circ = np.empty(circ.shape[0], dtype=np.intp)
     for n in range(state.shape[0]):
         if not active[n]:
             continue
+        # Only items the robot can reach in this call are tested: it moves at most its
+        # fastest wheel (noise included) or its current speed per substep, and a push out
+        # of one item is at most that far again.
+        fastest = max(abs(target[n, 0]), abs(target[n, 1]))
+        if noisy:
+            fastest *= 2.0
+        speed = max(fastest, math.sqrt(state[n, VX] ** 2 + state[n, VY] ** 2))
+        reach = radius + CONTACT_EPS + 2.0 * speed * dt * (substeps + 1)
+        ns, nc = _near_items(state, n, reach, seg, circ, near_seg, near_circ)
+        x, y, a, vx, vy, spin = (state[n, X], state[n, Y], state[n, THETA], state[n, VX],
+                                 state[n, VY], state[n, SPIN])
+        was = touching[n]
         for k in range(substeps):
             vl, vr = target[n, 0], target[n, 1]
             if noisy:
                 vl, vr = vl * factors[n, 2 * k], vr * factors[n, 2 * k + 1]
             v = 0.5 * (vl + vr)
-            a = state[n, THETA]
             cvx, cvy, cspin = v * math.cos(a), v * math.sin(a), (vr - vl) / base
-            state[n, X] += state[n, VX] * dt
-            state[n, Y] += state[n, VY] * dt
-            state[n, THETA] = a + state[n, SPIN] * dt
-            dvx, dvy = cvx - state[n, VX], cvy - state[n, VY]
+            x += vx * dt
+            y += vy * dt
+            a += spin * dt
+            dvx, dvy = cvx - vx, cvy - vy
             size = math.sqrt(dvx * dvx + dvy * dvy)
             if size > impulse:
                 dvx, dvy = dvx * impulse / size, dvy * impulse / size
-            state[n, VX] += dvx
-            state[n, VY] += dvy
-            turn = inertia * (cspin - state[n, SPIN])
+            vx += dvx
+            vy += dvy
+            turn = inertia * (cspin - spin)
             turn = -impulse if turn < -impulse else impulse if turn > impulse else turn
-            state[n, SPIN] += turn / inertia
-            now = _contacts(state, n, radius, seg, circ)
-            if now and not touching[n]:
+            spin += turn / inertia
+            if ns + nc:
+                x, y, vx, vy, now = _contacts(x, y, vx, vy, radius, seg, circ, near_seg, ns,
+                                              near_circ, nc)
+            else:
+                now = False
+            if now and not was:
                 onsets[n] += 1
-            touching[n] = now
+            was = now
+        state[n, X], state[n, Y], state[n, THETA] = x, y, a
+        state[n, VX], state[n, VY], state[n, SPIN] = vx, vy, spin
+        touching[n] = was

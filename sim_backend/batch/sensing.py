@@ -21,9 +21,11 @@ import numpy.typing as npt
 from protocol.robot_model import RobotModel
 from sim_backend import kernels
 from sim_backend.arena import Arena
-from sim_backend.camera import CameraRenderer, Frame
+from sim_backend.camera import NOISE_BANK, SHADES, CameraRenderer, Frame
 from sim_backend.raycast import N_FEATURES, FloatArray, Geometry, IntArray, RayHits, ray_features
 from sim_backend.sensors import READING_MAX, IRCurve, RayFan, colour_range_fan, ir_fan
+
+CAST_CHUNK = 8  # worlds per product and kernel call (measured: 8–16 fastest at 256 worlds)
 
 
 class BatchHits(NamedTuple):
@@ -60,6 +62,17 @@ def red_inverse(depth: FloatArray, index: IntArray, start: int, red_by_index: np
     """`kernels.red_inverse` of each world's colour rays (from `start`) into out (N, rays)."""
     for n in range(depth.shape[0]):
         kernels.red_inverse(depth[n], index[n], start, red_by_index, out[n])
+
+
+@kernels.jit
+def draw_frames(depth: FloatArray, index: IntArray, incidence: FloatArray, first: int,
+                cos_col: FloatArray, edges: FloatArray, object_top_edge: FloatArray,
+                colours: np.ndarray, n_shades: int, noise: np.ndarray, offsets: IntArray,
+                frames: np.ndarray) -> None:
+    """`kernels.draw_frame` of each world into frames[n], its noise at offsets[n]."""
+    for n in range(frames.shape[0]):
+        kernels.draw_frame(depth[n], index[n], incidence[n], first, cos_col, edges,
+                           object_top_edge, colours, n_shades, noise, offsets[n], frames[n])
 
 
 @kernels.jit
@@ -112,6 +125,7 @@ class BatchSensors:
         self.red_by_index = np.append(geo.object_red, False)
         self.cr_groups = np.kron(np.eye(cr.groups), np.full(cr.rays // cr.groups, cr.scale))
         self._no_noise = np.zeros(0)
+        self._no_bytes = np.zeros(0, dtype=np.uint8)
 
     def cast(self, poses: FloatArray, camera: bool = True) -> BatchHits:
         """Every ray of every pose (N, 3); without `camera` only the IR and colour rays."""
@@ -122,12 +136,17 @@ class BatchSensors:
         pose_terms(np.ascontiguousarray(poses), terms)
         basis = getattr(geo, "_basis")  # noqa: B009 (the arena's item basis, as FanCaster uses)
         items = np.matmul(terms, basis).reshape(n, -1, N_FEATURES)
-        y = np.matmul(items, features)  # (N, M, R), slice by slice as World's product
         r = features.shape[1]
         hits = BatchHits(np.empty((n, 2, r)), np.empty((n, 2, r), dtype=np.intp),
                          np.empty((n, r), dtype=bool), np.empty((n, r)))
-        w1 = geo.n_walls + 1
-        cast(y, w1, geo.n_objects + 1, getattr(geo, "_circle_r2_flat"), *hits)  # noqa: B009
+        w1, o1 = geo.n_walls + 1, geo.n_objects + 1
+        r2 = getattr(geo, "_circle_r2_flat")  # noqa: B009
+        # a few worlds at a time, so that their products stay in cache for the kernel
+        for a in range(0, n, CAST_CHUNK):
+            part = slice(a, a + CAST_CHUNK)
+            y = np.matmul(items[part], features)  # slice by slice as World's product
+            cast(y, w1, o1, r2, hits.depth[part], hits.item_index[part],
+                 hits.hits_object[part], hits.wall_incidence[part])
         return hits
 
     def ir_noise_free(self, hits: BatchHits) -> FloatArray:
@@ -161,8 +180,16 @@ class BatchSensors:
         return out
 
     def camera(self, hits: BatchHits, rngs: list[np.random.Generator]) -> Frame:
-        """(N, H, W, 3) `World.camera` frames, world n's noise offset from rngs[n]."""
-        frames = np.empty((len(rngs), self.renderer.height, self.renderer.width, 3), np.uint8)
-        for n, rng in enumerate(rngs):
-            frames[n] = self.renderer.render(hits.world(n), rng, self.camera_start)
+        """(N, H, W, 3) `World.camera` frames, world n's noise offset from rngs[n] (as
+        `CameraRenderer.render` draws it), drawn by its kernel with its tables."""
+        r = self.renderer
+        frames = np.empty((len(rngs), r.height, r.width, 3), np.uint8)
+        offsets = np.zeros(len(rngs), dtype=np.intp)
+        if r.noise is not None:
+            offsets[:] = [int(rng.integers(0, NOISE_BANK)) for rng in rngs]
+        # the renderer's own kernel tables (private to it; tests hold the frames to render's)
+        tables = [getattr(r, name) for name in ("_kernel_edges", "_object_top_edge", "_colours")]
+        draw_frames(hits.depth, hits.item_index, hits.wall_incidence, self.camera_start,
+                    r.cos_col, tables[0], tables[1], tables[2], SHADES,
+                    r.noise if r.noise is not None else self._no_bytes, offsets, frames)
         return frames

@@ -28,7 +28,8 @@ from sim_backend.world import MAX_TRAVEL_FRACTION, MOTOR_FORCE_MARGIN, TICK_S
 
 class BatchWorld:
     def __init__(self, arena: Arena, n: int, model: RobotModel | None = None,
-                 seeds: Sequence[int] | None = None, bank_seed: int = 0) -> None:
+                 seeds: Sequence[int] | None = None, bank_seed: int = 0,
+                 camera: bool = True) -> None:
         if n < 1:
             raise ValueError(f"a batch needs at least one world, got n={n}")
         self.arena = arena
@@ -41,6 +42,9 @@ class BatchWorld:
         if len(seeds) != n:
             raise ValueError(f"{len(seeds)} seeds for {n} worlds")
         self.rngs = [np.random.default_rng(s) for s in seeds]
+        #: cast the camera's columns with the other rays (off: a step that reads no frame
+        #: casts the IR and colour rays only; a frame then casts again)
+        self.with_camera = camera
         self.sensors = BatchSensors(arena, m, bank_seed)
         radius = m.body_radius_mm
         max_travel = m.speed_to_mm_s(m.max_speed) * TICK_S
@@ -107,6 +111,7 @@ class BatchWorld:
     def hits(self, camera: bool = True, index: IntArray | None = None) -> BatchHits:
         """The rays of every world (or of worlds `index`) at its pose, cast once per pose
         (with the camera's columns, or, without `camera`, the IR and colour rays only)."""
+        camera = camera or self.with_camera
         if index is not None:
             return self.sensors.cast(self.state[index, :3], camera)
         h = self._hits
