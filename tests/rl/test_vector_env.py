@@ -123,3 +123,33 @@ def test_bad_options_and_actions_are_named() -> None:
     envs.reset(seed=0)
     with pytest.raises(ValueError, match=r"2 whole numbers in 0\.\.2"):
         envs.step(np.array([0, 3]))
+
+
+def test_sb3_vec_env_hands_over_the_final_observation_and_seeds_as_sb3_does() -> None:
+    """SB3's VecEnv contract over the batched worlds: seed(s) then reset() is the vector
+    env's reset(seed=s); at truncation done is set, the terminal observation is the episode's
+    last and the returned one the next episode's first."""
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+    from controller.experiments.rl_vector_sb3 import SB3VectorEnv
+
+    with pytest.raises(ValueError, match="SAME_STEP"):
+        SB3VectorEnv(make(2))
+    sb3 = SB3VectorEnv(make(3, max_steps=3, autoreset_mode=AutoresetMode.SAME_STEP))
+    reference = make(3, max_steps=3, autoreset_mode=AutoresetMode.SAME_STEP)
+    assert isinstance(sb3, VecEnv) and sb3.get_attr("render_mode") == [None] * 3
+    sb3.seed(5)
+    assert data_equivalence(sb3.reset(), reference.reset(seed=5)[0], exact=True)
+    actions = np.array([0, 1, 2])
+    for k in range(3):
+        obs, reward, dones, infos = sb3.step(actions)
+        ref = reference.step(actions)
+        assert reward.dtype == np.float32 and np.allclose(reward, ref[1])
+        assert dones.tolist() == [k == 2] * 3
+        if k == 2:
+            assert all(info["TimeLimit.truncated"] for info in infos)
+            for i, info in enumerate(infos):
+                assert data_equivalence(info["terminal_observation"], ref[4]["final_obs"][i])
+            assert data_equivalence(obs, ref[0], exact=True)
+            assert not data_equivalence(obs, np.stack([i["terminal_observation"]
+                                                       for i in infos]))
