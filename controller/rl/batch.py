@@ -22,6 +22,7 @@ from controller.rl.costs import RED_WEIGHTS
 from controller.rl.sensing import ColourSectors, red_threshold
 
 Frames = npt.NDArray[np.uint8]  # (N, H, W, 3) RGB
+_FORWARD = int(Action.FORWARD)  # an enum member's lookup costs more than the comparison
 
 
 @njit(cache=True, nogil=True)
@@ -91,8 +92,8 @@ def observations(readings: npt.NDArray[np.int64], cs: FloatArray, cs_high: float
 def step_costs(actions: npt.NDArray[np.int64], proximity_norm: FloatArray, cs: FloatArray,
                config: RLConfig) -> FloatArray:
     """(N,) `KheperaRLEnv.cost` of each step: collision (`costs.bumped`) + turn + red term."""
-    forward = actions == Action.FORWARD
-    near = proximity_norm[:, list(config.collision_sensors)].max(axis=1)
+    forward = actions == _FORWARD
+    near = proximity_norm[:, config.collision_sensors].max(axis=1)
     hit = np.where(forward & (near >= config.collision_threshold), config.collision_cost, 0.0)
     turn = np.where(forward, 0.0, config.turn_cost)
     red = -np.matmul(cs[:, None, :], RED_WEIGHTS[:, None])[:, 0, 0]  # costs.red_cost
