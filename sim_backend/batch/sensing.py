@@ -7,7 +7,9 @@ same kernels and the same `IRCurve`, `CameraRenderer` and matrices as `World`. P
 stacked (`np.matmul` over a leading world axis), which numpy computes slice by slice with
 the same BLAS call as `World`'s single product: readings, rays and frames for a pose are the
 single simulator's bit for bit (`tests/sim/batch/test_batch_sensors.py`). A flat product over
-all worlds would be faster and differ in the last bits.
+all worlds would be faster and differ in the last bits. (Arenas of more than
+`raycast_pymunk.VECTOR_LIMIT` items, where `World` casts through pymunk's index instead, get
+the vectorised cast here: there the last bits may differ.)
 """
 
 from __future__ import annotations

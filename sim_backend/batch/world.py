@@ -6,7 +6,8 @@ see there); sensors are `BatchSensors` (the single `World`'s functions, the same
 the same pose). Each world has its own `numpy.random.Generator` and draws from it in
 `World`'s order (wheel factors per step, then IR noise, then the camera's noise offset), so
 a world seeded as a `World` draws the same numbers as that World. Units and speeds as
-`World`: mm (the preset's units), s, rad, wheel speeds in pulses per 10 ms.
+`World`: mm (the preset's units), s, rad, wheel speeds in pulses per 10 ms. What the RL task
+does not read is left out: no encoders, measured speed, ambient light or snapshots.
 """
 
 from __future__ import annotations
