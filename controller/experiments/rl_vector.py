@@ -90,7 +90,7 @@ class ArenaVectorEnv(VectorEnv[Obs, npt.NDArray[np.int64], npt.NDArray[Any]]):
         self._commands = np.array(wheel_commands(m, self.config.forward_mm,
                                                  self.config.turn_rad), dtype=np.float64)
         self._sectors = ColourSectors(m.camera.width, m.camera.fov_deg,
-                                      self.config.colour_arc_deg)
+                                      self.config.colour_arc_deg) if self._camera else None
         high = np.concatenate([np.ones(8), np.full(8, CS_HIGH)]).astype(np.float32)
         self.single_observation_space = gym.spaces.Box(np.zeros(16, np.float32), high,
                                                        dtype=np.float32)
@@ -101,6 +101,7 @@ class ArenaVectorEnv(VectorEnv[Obs, npt.NDArray[np.int64], npt.NDArray[Any]]):
         self._t = np.zeros(num_envs, dtype=np.int64)
         self._autoreset = np.zeros(num_envs, dtype=bool)
         self._started = False
+        self._obs = np.zeros((num_envs, 16), dtype=np.float32)  # the last observations
 
     # --- sub-worlds ---------------------------------------------------------------------
     def _reset_world(self, i: int, seed: int | None) -> int:
@@ -125,7 +126,7 @@ class ArenaVectorEnv(VectorEnv[Obs, npt.NDArray[np.int64], npt.NDArray[Any]]):
         """Observations, normalised proximity and cs of every world (or of worlds `index`)."""
         w, cfg = self.world, self.config
         readings = w.proximity(index)
-        if self._camera:
+        if self._sectors is not None:
             cs = colour_sectors_batch(w.camera(index), self._sectors, cfg.red_min,
                                       cfg.red_ratio, cfg.cs_per_pixel)
         else:
@@ -147,8 +148,13 @@ class ArenaVectorEnv(VectorEnv[Obs, npt.NDArray[np.int64], npt.NDArray[Any]]):
         for i in np.flatnonzero(mask).tolist():
             seeds[i] = self._reset_world(i, None if seed is None else seed + i)
         self._autoreset[mask] = False
+        if mask.all():
+            obs = self._sense()[0]
+        else:  # the others keep their last observation and draw no sensor noise
+            obs = self._obs.copy()
+            obs[mask] = self._sense(np.flatnonzero(mask))[0]
         self._started = True
-        obs = self._sense()[0]
+        self._obs = obs.copy()
         return obs, {"session_seed": seeds, "_session_seed": mask}
 
     def step(self, actions: npt.ArrayLike
@@ -185,4 +191,5 @@ class ArenaVectorEnv(VectorEnv[Obs, npt.NDArray[np.int64], npt.NDArray[Any]]):
                 self._reset_world(i, None)
             info["final_obs"], info["_final_obs"] = final, truncated.copy()
             obs[done] = self._sense(done)[0]
+        self._obs = obs.copy()
         return obs, reward, terminated, truncated, info

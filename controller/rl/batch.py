@@ -1,15 +1,18 @@
 """The RL task's perception and cost for N robots at once, the same numbers as one at a time.
 
 `colour_sectors_batch` is `sensing.colour_sectors` of N frames: one compiled pass counts each
-column's red pixels (`red_columns`, the rule of `features.colour_mask` with `red_threshold`'s
-float32 ratio), then each sector sums its columns' weighted counts in column order, as
-`np.bincount` does for one frame, so every cs is the single function's bit for bit.
+column's red pixels (`red_columns`, by a table of `features.colour_mask`'s own decisions with
+`red_threshold`'s rule for every (R, max(G, B)) pair), then each sector sums its columns'
+weighted counts in column order, as `np.bincount` does for one frame, so every cs is the
+single function's bit for bit.
 `colour_sectors_batch_reference` gets the same from `colour_mask` itself (tests hold the
 compiled pass to it). `step_costs` and `observations` are `KheperaRLEnv.cost` and `.vector`
 of N steps (stacked dot products, computed as numpy computes the single one).
 """
 
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
@@ -25,20 +28,29 @@ Frames = npt.NDArray[np.uint8]  # (N, H, W, 3) RGB
 _FORWARD = int(Action.FORWARD)  # an enum member's lookup costs more than the comparison
 
 
+@lru_cache(maxsize=16)
+def red_table(red_min: int, red_ratio: float) -> npt.NDArray[np.uint8]:
+    """(256 · 256,) 1 where `colour_mask` with `red_threshold(red_min, red_ratio)` calls a
+    pixel red, indexed by R · 256 + max(G, B): the rule looks at nothing else, so the table,
+    filled by colour_mask itself on every (R, max(G, B)) pair, is that rule."""
+    r, other = np.meshgrid(np.arange(256), np.arange(256), indexing="ij")
+    frame = np.stack([r, other, other], axis=-1).astype(np.uint8)  # (256, 256, 3)
+    table = colour_mask(frame, "red", red_threshold(red_min, red_ratio)).astype(np.uint8)
+    table.setflags(write=False)
+    return table.reshape(-1)
+
+
 @njit(cache=True, nogil=True)
-def red_columns(frames: Frames, red_min: int, ratio: np.float32,
+def red_columns(frames: Frames, table: npt.NDArray[np.uint8],
                 out: npt.NDArray[np.int64]) -> None:
-    """out (N, W): per frame and column, the pixels with R ≥ red_min and R > ratio · G and
-    R > ratio · B in float32 (`colour_mask` with `red_threshold`; its margin 0 always holds)."""
+    """out (N, W): per frame and column, the pixels `table` (`red_table`) calls red."""
     for n in range(frames.shape[0]):
         for c in range(frames.shape[2]):
             out[n, c] = 0
         for row in range(frames.shape[1]):
             for c in range(frames.shape[2]):
-                r = frames[n, row, c, 0]
                 other = max(frames[n, row, c, 1], frames[n, row, c, 2])
-                if r >= red_min and np.float32(r) > ratio * np.float32(other):
-                    out[n, c] += 1
+                out[n, c] += table[np.intp(frames[n, row, c, 0]) * 256 + np.intp(other)]
 
 
 @njit(cache=True, nogil=True)
@@ -59,9 +71,7 @@ def colour_sectors_batch(frames: Frames, sectors: ColourSectors, red_min: int,
     if frames.ndim != 4 or frames.shape[2] != sectors.width or frames.shape[3] != 3:
         raise ValueError(f"frames must be N×H×{sectors.width}×3, got shape {frames.shape}")
     counts = np.empty((frames.shape[0], frames.shape[2]), dtype=np.int64)
-    # red_threshold is where the rule's float32 ratio is defined; its value is taken from it
-    ratio = np.float32(red_threshold(red_min, red_ratio).ratio)
-    red_columns(np.ascontiguousarray(frames), red_min, ratio, counts)
+    red_columns(np.ascontiguousarray(frames), red_table(red_min, red_ratio), counts)
     return _weighted(counts, sectors, cs_per_pixel)
 
 

@@ -10,6 +10,7 @@ from controller.rl.batch import (
     colour_sectors_batch,
     colour_sectors_batch_reference,
     red_columns,
+    red_table,
     step_costs,
 )
 from controller.rl.config import RLConfig
@@ -20,18 +21,19 @@ from sim_backend.batch import BatchWorld
 
 
 @pytest.mark.parametrize("red_ratio", [1.6, 1.0, 2.37])
-def test_red_rule_on_every_r_and_other_channel(red_ratio: float) -> None:
-    """All 256 × 256 (R, max(G, B)) pairs as one 256-column frame per G=B value: the compiled
-    count equals colour_mask's float32 ratio rule pixel for pixel."""
+def test_red_count_on_every_r_and_other_channel(red_ratio: float) -> None:
+    """All 256 × 256 (R, G or B) pairs, the other channel of the two 0 or equal: the compiled
+    count equals colour_mask's float32 ratio rule pixel for pixel (so the table is indexed
+    by R and max(G, B), not the other way round or by G alone)."""
     r = np.arange(256, dtype=np.uint8)
     frames = np.zeros((256, 1, 256, 3), dtype=np.uint8)
     frames[:, 0, :, 0] = r[None, :]
-    frames[:, 0, :, 1] = r[:, None]
-    frames[::2, 0, :, 2] = r[::2, None]  # the max from B on even frames, G alone on odd ones
+    frames[1::2, 0, :, 1] = r[1::2, None]  # odd frames: G, B = 0
+    frames[::2, 0, :, 2] = r[::2, None]  # even frames: B, G = 0
+    frames[::4, 0, :, 1] = r[::4, None]  # every fourth: G = B
     counts = np.empty((256, 256), dtype=np.int64)
-    threshold = red_threshold(100, red_ratio)
-    red_columns(frames, 100, np.float32(threshold.ratio), counts)
-    expected = colour_mask(frames.reshape(256, 256, 3), "red", threshold)
+    red_columns(frames, red_table(100, red_ratio), counts)
+    expected = colour_mask(frames.reshape(256, 256, 3), "red", red_threshold(100, red_ratio))
     np.testing.assert_array_equal(counts, expected.astype(np.int64))
     assert 0 < counts.sum() < counts.size
 

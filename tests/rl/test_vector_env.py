@@ -43,10 +43,12 @@ def test_make_vec_spaces_and_metadata() -> None:
     assert info["collided"].shape == (8,)
 
 
-def test_same_seed_same_trajectories_other_seed_others() -> None:
+@pytest.mark.parametrize("options", [{}, {"arena": "default", "config": {"cs_source": "range"}}])
+def test_same_seed_same_trajectories_other_seed_others(options: dict[str, Any]) -> None:
+    """e2 (chapter-rl, noise-free) and default (Khepera II: wheel and IR noise)."""
     runs = []
     for seed in (3, 3, 4):
-        envs = make(4, max_steps=7)
+        envs = ArenaVectorEnv(4, **{"arena": "e2", "max_steps": 7, **options})
         rng = np.random.default_rng(0)
         steps = [envs.reset(seed=seed)]
         steps += [envs.step(rng.integers(0, 3, 4)) for _ in range(20)]  # two autoresets
@@ -153,3 +155,24 @@ def test_sb3_vec_env_hands_over_the_final_observation_and_seeds_as_sb3_does() ->
             assert data_equivalence(obs, ref[0], exact=True)
             assert not data_equivalence(obs, np.stack([i["terminal_observation"]
                                                        for i in infos]))
+
+
+def test_reset_mask_resets_only_those_worlds_and_returned_data_is_not_reused() -> None:
+    """Khepera II in the default arena (noisy IR): a world not reset keeps its observation
+    and draws no noise, as SyncVectorEnv leaves a sub-env it does not reset alone."""
+    envs = ArenaVectorEnv(2, arena="default", max_steps=50, config={"cs_source": "range"})
+    first, _ = envs.reset(seed=7)
+    kept = first.copy()
+    for _ in range(3):
+        obs, *_ = envs.step(np.array([1, 1]))
+    assert data_equivalence(first, kept, exact=True)  # not written over by later steps
+    before = obs.copy()
+    again, info = envs.reset(options={"reset_mask": np.array([False, True])})
+    assert info["_session_seed"].tolist() == [False, True]
+    assert data_equivalence(again[0], before[0], exact=True)  # world 0 not reset
+    assert envs._t.tolist() == [3, 0]
+    state = envs.world.rngs[0].bit_generator.state
+    envs.reset(options={"reset_mask": np.array([False, True])})
+    assert envs.world.rngs[0].bit_generator.state == state
+    with pytest.raises(EnvOptionError, match="first reset"):
+        make(2).reset(options={"reset_mask": np.array([True, False])})
