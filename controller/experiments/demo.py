@@ -13,6 +13,7 @@ simulated time, so the serial run sees the same dynamics as the in-process one, 
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import json
 import tempfile
@@ -52,91 +53,127 @@ class DemoSize:
     max_bps: int = 400  # the stopping rule's ceiling (keeps the demo within 5 minutes)
 
 
+#: the GRU baseline's training iterations (`evaluation.report.fit_baselines`)
+GRU_ITERATIONS = 2000
+
 FULL = DemoSize(bps=None, iters=5000, test=60, starts=20, horizon=5, rl_steps=5500, rl_seeds=3)
 QUICK = DemoSize(bps=30, iters=800, test=25, starts=5, horizon=4, rl_steps=1500, rl_seeds=1)
 
 
 async def run_demo(out: Path, seed: int = 0, goal: str = "green-reached",
                    size: DemoSize = FULL, serial_speed: float | None = None,
-                   on_stage: Callable[[str], None] = lambda text: None) -> dict[str, Any]:
+                   on_stage: Callable[[str], None] = lambda text: None,
+                   parallel: bool = True) -> dict[str, Any]:
     """The whole pipeline; writes `out/summary.json` (and the rest of the report) and returns
-    its numbers. `on_stage(text)` announces each stage."""
+    its numbers. `on_stage(text)` announces each stage. In simulation with `parallel` the
+    learning side runs in a worker process beside the test side (`demo_learn`): the same
+    numbers, sooner on two cores."""
+    from controller.experiments.demo_learn import torch_threads
     from controller.files import write_text_atomic
     t0 = time.perf_counter()
-    numbers = await demo_pipeline(out, seed, goal, size, serial_speed, on_stage)
+    with torch_threads(1):
+        numbers = await demo_pipeline(out, seed, goal, size, serial_speed, on_stage, parallel)
     numbers["seconds"] = round(time.perf_counter() - t0, 1)
     write_text_atomic(out / "summary.json", json.dumps(numbers, indent=1))
     return numbers
 
 
 async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
-                        serial_speed: float | None,
-                        on_stage: Callable[[str], None]) -> dict[str, Any]:
+                        serial_speed: float | None, on_stage: Callable[[str], None],
+                        parallel: bool = True) -> dict[str, Any]:
     """`run_demo` without the clock and the summary file."""
-    from controller.efsm.data.dataset import save_dataset
-    from controller.efsm.data.preprocess import drop_reobservations
     from controller.efsm.data.symbols import SymbolScheme
-    from controller.efsm.evaluation.heldout import sim_evaluation
+    from controller.efsm.evaluation.heldout import scored, test_runs
     from controller.efsm.evaluation.quality import planning_quality
     from controller.efsm.figures import draw_graph, draw_tree
     from controller.efsm.models.lookup import LookupTable
-    from controller.efsm.models.modelfile import save_model
-    from controller.efsm.models.train import TrainConfig, make_model, train
+    from controller.experiments.demo_learn import (
+        Stages,
+        baselines_in_worker,
+        learn,
+        learn_in_worker,
+        worker,
+    )
     from controller.files import write_text_atomic
     from sim_backend.arena import load_arena
 
     arena = load_arena(ARENA)
     out.mkdir(parents=True, exist_ok=True)
-    on_stage(f"exploring {ARENA}: " + (f"{size.bps} branching points" if size.bps else
-             f"until the map's prediction error says stop (at most {size.max_bps} BPs)"))
-    data, exploration = await explore_stage(out / "dataset.json", seed, size.bps, serial_speed,
-                                            size.max_bps)
-    clean, pre = drop_reobservations(data)
-    save_dataset(clean, out / "dataset_clean.json")
-    on_stage(f"training ({size.iters} iterations)")
-    model = make_model("elman", clean.n_s, 8, seed)
-    fit = train(model, clean, TrainConfig(iterations=size.iters, seed=seed), progress=True)
-    save_model(model, out / "model.pt", clean, {"train_mse": fit.mse, "seconds": fit.seconds})
-    on_stage("evaluating against simulator ground truth")
-    ev = await sim_evaluation(model, clean, lambda sd, noise: sim_truth(ARENA, sd, noise),
-                              f"sim:{ARENA}", seed + 1, size.horizon, size.test, progress=True)
-    write_text_atomic(out / "evaluation.json", json.dumps(ev.report, indent=1))
-    held, graph = ev.held, ev.graph
-    files = [str(out / n) for n in ("dataset.json", "model.pt", "evaluation.json")]
-    draw_graph(graph, held.truth.positions, out / "efsm_graph.png", arena)
-    x = held.data.inputs()
-    t_tree = min(5, len(held.data) - 1)
-    draw_tree(model, x[:t_tree], x[t_tree, :4], SymbolScheme.from_meta(clean.meta),
-              out / "prediction_tree.png")
-    files += [str(out / "efsm_graph.png"), str(out / "prediction_tree.png")]
-    on_stage("planning quality (network and lookup table)")
-    scheme = SymbolScheme.from_meta(clean.meta)
-    goals = sorted({graph.symbol(s) for s in graph.outputs if not graph.symbol(s).endswith("o")
-                    and graph.symbol(s) != "E"})
-    starts = list(range(3, min(len(held.data), 3 + size.starts)))
-    quality = {}
-    for name, m in (("elman", model), ("lookup", LookupTable(scheme, 2).fit(clean))):
-        q = await planning_quality(held.truth, m, held.data, held.saved, starts, goals,
-                                   size.horizon)
-        quality[name] = q
-        on_stage(f"  {name}: success {q['success_rate']:.2f}, median ratio {q['median_ratio']}")
-    write_text_atomic(out / "planning.json", json.dumps(quality, indent=1))
-    on_stage(f"planning to {goal_text} and executing")
-    demo_run = await execute_once(held, graph, model, scheme, goal_text, size.horizon,
-                                  out / "executed_path.png", arena)
-    await held.truth.agent.__aexit__(None, None, None)
-    write_text_atomic(out / "plan.json", json.dumps(demo_run, indent=1))
-    files += [str(out / n) for n in ("planning.json", "plan.json", "executed_path.png")]
-    on_stage(f"reactive behaviour: RBF Q-learning in e2 ({size.rl_steps} exploration steps)")
-    rl = await rl_report(out / "rl", "e2", size.rl_steps, seed, eval_seeds=size.rl_seeds)
+    stages = Stages()
+    loop = asyncio.get_running_loop()
+    # Through the serial link the exploration keeps real-time deadlines: nothing beside it.
+    with worker(parallel and serial_speed is None) as pool:
+        on_stage(f"exploring {ARENA}: " + (f"{size.bps} branching points" if size.bps else
+                 f"until the map's prediction error says stop (at most {size.max_bps} BPs)")
+                 + (", then training, in a worker process" if pool else ""))
+        learning = None if pool is None else loop.run_in_executor(
+            pool, learn_in_worker, out, seed, size.bps, size.max_bps, size.iters)
+        if pool is None:
+            got = await learn(out, seed, size.bps, size.max_bps, size.iters, serial_speed,
+                              on_stage)
+        with stages.timed("test_runs"):
+            on_stage("held-out run, true graph and robustness runs in the simulator")
+            runs = await test_runs(lambda sd, noise: sim_truth(ARENA, sd, noise),
+                                   f"sim:{ARENA}", seed + 1, size.horizon, size.test,
+                                   progress=True)
+        on_stage(f"reactive behaviour: RBF Q-learning in e2 ({size.rl_steps} exploration "
+                 "steps)")
+        with stages.timed("rl"):
+            rl = await rl_report(out / "rl", "e2", size.rl_steps, seed,
+                                 eval_seeds=size.rl_seeds)
+        if learning is not None:
+            on_stage("waiting for exploration and training")
+            with stages.timed("waiting_for_learning"):
+                got = await learning
+        stages.add("exploration", got.exploration["seconds"])
+        stages.add("training", got.train_seconds)
+        clean, model = got.clean, got.model
+        fitting = None if pool is None else loop.run_in_executor(
+            pool, baselines_in_worker, clean, GRU_ITERATIONS)
+        held, graph = runs.held, runs.graph
+        files = [str(out / n) for n in ("dataset.json", "model.pt", "evaluation.json")]
+        draw_graph(graph, held.truth.positions, out / "efsm_graph.png", arena)
+        x = held.data.inputs()
+        t_tree = min(5, len(held.data) - 1)
+        draw_tree(model, x[:t_tree], x[t_tree, :4], SymbolScheme.from_meta(clean.meta),
+                  out / "prediction_tree.png")
+        files += [str(out / "efsm_graph.png"), str(out / "prediction_tree.png")]
+        on_stage("planning quality (network and lookup table)"
+                 + (", the baselines training in the worker" if fitting else ""))
+        scheme = SymbolScheme.from_meta(clean.meta)
+        goals = sorted({graph.symbol(s) for s in graph.outputs
+                        if not graph.symbol(s).endswith("o") and graph.symbol(s) != "E"})
+        starts = list(range(3, min(len(held.data), 3 + size.starts)))
+        quality = {}
+        with stages.timed("planning"):
+            for name, m in (("elman", model), ("lookup", LookupTable(scheme, 2).fit(clean))):
+                q = await planning_quality(held.truth, m, held.data, held.saved, starts, goals,
+                                           size.horizon)
+                quality[name] = q
+                on_stage(f"  {name}: success {q['success_rate']:.2f}, median ratio "
+                         f"{q['median_ratio']}")
+        write_text_atomic(out / "planning.json", json.dumps(quality, indent=1))
+        on_stage(f"planning to {goal_text} and executing")
+        with stages.timed("plan"):
+            demo_run = await execute_once(held, graph, model, scheme, goal_text, size.horizon,
+                                          out / "executed_path.png", arena)
+        await held.truth.agent.__aexit__(None, None, None)
+        write_text_atomic(out / "plan.json", json.dumps(demo_run, indent=1))
+        files += [str(out / n) for n in ("planning.json", "plan.json", "executed_path.png")]
+        on_stage("evaluating against simulator ground truth")
+        with stages.timed("evaluation"):
+            ev = scored(model, clean, runs, size.horizon, progress=True,
+                        gru_iterations=GRU_ITERATIONS,
+                        baselines=None if fitting is None else await fitting)
+        write_text_atomic(out / "evaluation.json", json.dumps(ev.report, indent=1))
     files += [*rl["figures"], str(out / "rl" / "evaluation.json")]
     rl_numbers = {name: {k: v["mean"] for k, v in metrics.items()
                          if k in ("collisions_per_1000", "collisions_per_1000_world",
                                   "near_red_fraction")}
                   for name, metrics in rl["policies"].items()}
     rep = ev.report
-    return {"preprocessing": {"before": pre.before, "after": pre.after},
-            "train_mse": fit.mse, "train_seconds": fit.seconds,
+    return {"preprocessing": {"before": got.before, "after": len(clean)},
+            "train_mse": got.train_mse, "train_seconds": got.train_seconds,
             "horizons": rep["horizons"],
             "baselines": {k: v["horizons"] for k, v in rep["baselines"].items()},
             "situatedness": rep["situatedness"]["resituated_after"],
@@ -144,8 +181,8 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
                              "cases": v["cases"]} for k, v in quality.items()},
             "plan": {k: demo_run[k] for k in ("program", "goal_reached", "distance",
                                                "optimal_distance")},
-            "exploration": exploration, "via_serial": serial_speed is not None,
-            "rl": rl_numbers,
+            "exploration": got.exploration, "via_serial": serial_speed is not None,
+            "rl": rl_numbers, "parallel": pool is not None, "stage_seconds": stages.seconds,
             "files": files}
 
 

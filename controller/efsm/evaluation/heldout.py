@@ -8,6 +8,7 @@ against the same graph, from their starts whose state the graph knows.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,7 +19,7 @@ from controller.efsm.data.dataset import EfsmDataset
 from controller.efsm.data.symbols import SymbolScheme
 from controller.efsm.evaluation.coverage import by_place
 from controller.efsm.evaluation.evaluate import GroundTruth, horizon_metrics
-from controller.efsm.evaluation.report import evaluation_report
+from controller.efsm.evaluation.report import Baselines, evaluation_report
 from controller.efsm.explore.run import dataset_meta, explore, random_decider
 from controller.efsm.models.forecaster import Forecaster, IntArray, all_programs
 from controller.efsm.truth.graph import EfsmGraph
@@ -82,6 +83,32 @@ class Evaluation:
     graph: EfsmGraph
 
 
+@dataclass
+class Robustness:
+    """A robustness run: its settings for the report, its data, the starts the graph knows."""
+
+    settings: dict[str, float]
+    data: EfsmDataset
+    starts: list[int]
+
+
+@dataclass
+class TestRuns:
+    """The simulated part of an evaluation, which no model enters (so it can run while the
+    model is still being trained): the held-out run, the true graph, the robustness runs.
+
+    `namer` is a copy of the graph's state namer as it was when the graph was complete: the
+    robustness runs share the live one and add clusters to it, which must not move where
+    training BPs are placed among the graph's states."""
+
+    held: HeldOut
+    graph: EfsmGraph
+    starts: list[int]
+    namer: StateNamer
+    robustness: dict[str, Robustness]
+    test: dict[str, Any]
+
+
 async def _opened(factory: TruthFactory, seed: int, noise: float | None,
                   body: Callable[[SimGroundTruth], Awaitable[Any]],
                   namer: StateNamer | None = None) -> Any:
@@ -92,6 +119,58 @@ async def _opened(factory: TruthFactory, seed: int, noise: float | None,
         return await body(truth)
 
 
+async def test_runs(factory: TruthFactory, source: str, seed: int, horizon: int = 5,
+                    n: int = 60, noise_sigma: float = 16.0, miss: float = 0.1,
+                    warmup: int = 3, progress: bool = False) -> TestRuns:
+    """Held-out run of `seed`, its true graph and the robustness runs (camera noise raised,
+    observations missed). The main rig's drivers stay open in `held` (for planning)."""
+    truth = factory(seed, None)
+    await truth.agent.__aenter__()
+    held = await held_out_run(truth, n, seed, source, progress=progress)
+    graph = await complete_graph(held, progress)
+    starts = known_starts(graph, held.data, horizon, warmup)
+    namer = copy.deepcopy(truth.namer)
+    test = {"source": source, "seed": seed, "branching_points": n,
+            "graph_states": len(graph.outputs), "graph_complete": truth.complete(),
+            "starts_known": len(starts), "segments_simulated": truth.segments}
+
+    async def robust(noise: float | None, p_miss: float, rseed: int) -> tuple[EfsmDataset,
+                                                                               list[int]]:
+        async def body(t: SimGroundTruth) -> tuple[EfsmDataset, list[int]]:
+            h = await held_out_run(t, n, rseed, source, miss=p_miss, progress=progress)
+            return h.data, known_starts(graph, h.data, horizon, warmup)
+        got: tuple[EfsmDataset, list[int]] = await _opened(factory, rseed, noise, body,
+                                                           truth.namer)
+        return got
+
+    robustness = {
+        "camera_noise": Robustness({"sigma": noise_sigma},
+                                   *await robust(noise_sigma, 0.0, seed + 1000)),
+        "missed_observations": Robustness({"p": miss}, *await robust(None, miss, seed + 2000)),
+    }
+    return TestRuns(held, graph, starts, namer, robustness, test)
+
+
+def scored(model: Forecaster, train_data: EfsmDataset, runs: TestRuns, horizon: int = 5,
+           warmup: int = 3, progress: bool = False, gru_iterations: int = 2000,
+           baselines: Baselines | None = None) -> Evaluation:
+    """The issue-6 report of `model` on `runs`, with the robustness runs' metrics;
+    `baselines` fitted beforehand (`report.fit_baselines`) or here."""
+    scheme = SymbolScheme.from_meta(train_data.meta)
+    held, graph = runs.held, runs.graph
+    report = evaluation_report(model, train_data, held.data,  # type: ignore[arg-type]
+                               graph_truth(graph, held.data), horizon=horizon, warmup=warmup,
+                               progress=progress, gru_iterations=gru_iterations, graph=graph,
+                               locate=by_place(runs.namer, scheme), baselines=baselines)
+    report["robustness"] = {
+        name: {**r.settings, "starts": len(r.starts), "horizons": horizon_metrics(
+            model, r.data, graph_truth(graph, r.data), horizon, r.starts, scheme)
+            if r.starts else {}}
+        for name, r in runs.robustness.items()}
+    report["test"] = dict(runs.test)
+    return Evaluation(report, held, graph)
+
+
 async def sim_evaluation(model: Forecaster, train_data: EfsmDataset, factory: TruthFactory,
                          source: str, seed: int, horizon: int = 5, n: int = 60,
                          noise_sigma: float = 16.0, miss: float = 0.1, warmup: int = 3,
@@ -99,33 +178,9 @@ async def sim_evaluation(model: Forecaster, train_data: EfsmDataset, factory: Tr
     """The issue-6 report on a held-out run of `seed`, plus robustness runs.
 
     The main rig's drivers stay open in the returned `held` (for planning from its BPs)."""
-    truth = factory(seed, None)
-    await truth.agent.__aenter__()
-    held = await held_out_run(truth, n, seed, source, progress=progress)
-    graph = await complete_graph(held, progress)
-    starts = known_starts(graph, held.data, horizon, warmup)
-    scheme = SymbolScheme.from_meta(train_data.meta)
-    report = evaluation_report(model, train_data, held.data,  # type: ignore[arg-type]
-                               graph_truth(graph, held.data), horizon=horizon, warmup=warmup,
-                               progress=progress, gru_iterations=gru_iterations, graph=graph,
-                               locate=by_place(truth.namer, scheme))
-
-    async def robust(noise: float | None, p_miss: float, rseed: int) -> dict[str, Any]:
-        async def body(t: SimGroundTruth) -> dict[str, Any]:
-            h = await held_out_run(t, n, rseed, source, miss=p_miss, progress=progress)
-            ok = known_starts(graph, h.data, horizon, warmup)
-            return {"starts": len(ok), "horizons": horizon_metrics(
-                model, h.data, graph_truth(graph, h.data), horizon, ok, scheme) if ok else {}}
-        return dict(await _opened(factory, rseed, noise, body, truth.namer))
-
-    report["robustness"] = {
-        "camera_noise": {"sigma": noise_sigma, **await robust(noise_sigma, 0.0, seed + 1000)},
-        "missed_observations": {"p": miss, **await robust(None, miss, seed + 2000)},
-    }
-    report["test"] = {"source": source, "seed": seed, "branching_points": n,
-                      "graph_states": len(graph.outputs), "graph_complete": truth.complete(),
-                      "starts_known": len(starts), "segments_simulated": truth.segments}
-    return Evaluation(report, held, graph)
+    runs = await test_runs(factory, source, seed, horizon, n, noise_sigma, miss, warmup,
+                           progress)
+    return scored(model, train_data, runs, horizon, warmup, progress, gru_iterations)
 
 
 def symbol_names(graph: EfsmGraph) -> Sequence[str]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Any
 
 from controller.efsm.data.dataset import EfsmDataset
@@ -24,31 +25,54 @@ from controller.efsm.models.train import TrainConfig, make_model, train
 from controller.efsm.truth.graph import EfsmGraph
 
 
+@dataclass
+class Baselines:
+    """The three baselines fitted on the training data (no test data enters)."""
+
+    gru: GruNet
+    gru_seconds: float
+    lookup: LookupTable
+    cscg: Cscg
+    cscg_seconds: float
+
+
+def fit_baselines(train_data: EfsmDataset, gru_hidden: int = 4, gru_iterations: int = 2000,
+                  lookup_order: int = 2, seed: int = 0, progress: bool = False) -> Baselines:
+    """The GRU (`gru_iterations`), the lookup table and the CSCG on `train_data`.
+
+    The GRU gets fewer iterations than the Elman network by default: PyTorch's CPU GRU
+    costs ~8 ms per iteration here, and it converges faster."""
+    scheme = SymbolScheme.from_meta(train_data.meta)
+    gru = make_model("gru", train_data.n_s, gru_hidden, seed)
+    assert isinstance(gru, GruNet)
+    gru_fit = train(gru, train_data, TrainConfig(iterations=gru_iterations, seed=seed), progress)
+    lookup = LookupTable(scheme, lookup_order).fit(train_data)
+    cscg_start = time.perf_counter()
+    cscg = Cscg(scheme, CscgConfig(seed=seed)).fit(train_data)
+    return Baselines(gru, gru_fit.seconds, lookup, cscg, time.perf_counter() - cscg_start)
+
+
 def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
                       test_data: EfsmDataset, truth: GroundTruth, horizon: int = 5,
                       warmup: int = 3, gru_hidden: int = 4, gru_iterations: int = 2000,
                       lookup_order: int = 2, seed: int = 0, progress: bool = False,
-                      graph: EfsmGraph | None = None, locate: Locator | None = None
-                      ) -> dict[str, Any]:
+                      graph: EfsmGraph | None = None, locate: Locator | None = None,
+                      baselines: Baselines | None = None) -> dict[str, Any]:
     """Closed-loop metrics from every test BP after `warmup` (so each start has a context).
 
     With the true `graph` (the test BPs carry its state names) the report also has the
     "coverage" block of the model and the "world" block (`evaluation.world`: the outcome
     distributions the runs saw, the model's expected scores under them and the ceiling of a
     predictor that knows the state); `locate` names training BPs as the graph's states
-    (default: by their recorded names).
-
-    The GRU gets fewer iterations than the Elman network by default: PyTorch's CPU GRU
-    costs ~8 ms per iteration here, and it converges faster.
+    (default: by their recorded names). `baselines` fitted beforehand (`fit_baselines`, e.g.
+    in another process), else fitted here with `gru_hidden`, `gru_iterations`,
+    `lookup_order` and `seed`.
     """
     scheme = SymbolScheme.from_meta(train_data.meta)
     starts = list(range(warmup, len(test_data)))
-    gru = make_model("gru", train_data.n_s, gru_hidden, seed)
-    gru_fit = train(gru, train_data, TrainConfig(iterations=gru_iterations, seed=seed), progress)
-    lookup = LookupTable(scheme, lookup_order).fit(train_data)
-    cscg_start = time.perf_counter()
-    cscg = Cscg(scheme, CscgConfig(seed=seed)).fit(train_data)
-    cscg_seconds = time.perf_counter() - cscg_start
+    fitted = baselines or fit_baselines(train_data, gru_hidden, gru_iterations, lookup_order,
+                                        seed, progress)
+    gru, lookup, cscg = fitted.gru, fitted.lookup, fitted.cscg
 
     def block(m: ElmanNet | GruNet | LookupTable | Cscg) -> dict[str, Any]:
         return {"train_mse": one_step_mse(m, train_data),
@@ -67,8 +91,9 @@ def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
                                       outcomes).block()
     return {
         "train_mse": main["train_mse"], "horizons": main["horizons"],
-        "baselines": {"lookup": block(lookup), "gru": {**block(gru), "seconds": gru_fit.seconds},
-                      "cscg": {**block(cscg), "seconds": cscg_seconds}},
+        "baselines": {"lookup": block(lookup),
+                      "gru": {**block(gru), "seconds": fitted.gru_seconds},
+                      "cscg": {**block(cscg), "seconds": fitted.cscg_seconds}},
         "situatedness": situatedness(model, test_data, max_window=min(8, len(test_data) - 2)),
         "test_points": len(test_data), "starts": len(starts), "programs": 2**horizon,
         **extra,

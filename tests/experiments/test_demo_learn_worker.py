@@ -1,0 +1,43 @@
+"""The demo's learning side gives the same data and weights in a worker process as in this one:
+what lets `khepera demo` run it beside the test side without changing a number."""
+
+from __future__ import annotations
+
+import asyncio
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import pytest
+import torch
+
+from controller.efsm.data.dataset import load_dataset
+from controller.experiments.demo_learn import Learned, learn, learn_in_worker
+
+# 21 BPs: past the first on-line round (at 20), so the on-line training takes part.
+BPS, ITERS = 21, 40
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+async def test_worker_learning_is_the_same_as_in_process(tmp_path: Path) -> None:
+    here = await learn(tmp_path / "here", 3, BPS, BPS, ITERS, None, progress=False)
+    (tmp_path / "there").mkdir()
+    pool = ProcessPoolExecutor(1, multiprocessing.get_context("spawn"))
+    try:
+        there: Learned = await asyncio.get_running_loop().run_in_executor(
+            pool, learn_in_worker, tmp_path / "there", 3, BPS, BPS, ITERS)
+    finally:
+        pool.shutdown()
+    assert len(here.clean) == len(there.clean) > 0
+    assert here.clean.points == there.clean.points
+    assert here.before == there.before == BPS
+    assert here.exploration["control_steps"] == there.exploration["control_steps"] > 0
+    assert here.train_mse == there.train_mse
+    mine, theirs = here.model.state_dict(), there.model.state_dict()
+    assert mine.keys() == theirs.keys()
+    for name, value in mine.items():
+        assert torch.equal(value, theirs[name]), name
+    # the worker wrote its report files where it was told, the same data as returned
+    assert load_dataset(tmp_path / "there" / "dataset_clean.json").points == there.clean.points
+    assert (tmp_path / "there" / "model.pt").stat().st_size > 0
