@@ -28,9 +28,9 @@ from controller.experiments.emulator import EmulatorProcess, running_emulator
 from controller.experiments.rl import rl_report
 
 if TYPE_CHECKING:
-    from controller.efsm.data.dataset import EfsmDataset
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.explore.agent import BranchingAgent
+    from controller.efsm.models.forecaster import Forecaster
     from controller.loop import LoopSummary, StepRecord
 
 ARENA = "efsm"
@@ -90,8 +90,10 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
     from controller.experiments.demo_learn import (
         Stages,
         baselines_in_worker,
-        learn,
-        learn_in_worker,
+        explore_clean,
+        explore_in_worker,
+        train_final,
+        train_in_worker,
         worker,
     )
     from controller.files import write_text_atomic
@@ -105,12 +107,14 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
     with worker(parallel and serial_speed is None) as pool:
         on_stage(f"exploring {ARENA}: " + (f"{size.bps} branching points" if size.bps else
                  f"until the map's prediction error says stop (at most {size.max_bps} BPs)")
-                 + (", then training, in a worker process" if pool else ""))
-        learning = None if pool is None else loop.run_in_executor(
-            pool, learn_in_worker, out, seed, size.bps, size.max_bps, size.iters)
+                 + (", in a worker process" if pool else ""))
         if pool is None:
-            got = await learn(out, seed, size.bps, size.max_bps, size.iters, serial_speed,
-                              on_stage)
+            explored = await explore_clean(out, seed, size.bps, size.max_bps, serial_speed)
+            on_stage(f"training ({size.iters} iterations)")
+            trained = train_final(out, explored.clean, seed, size.iters)
+        else:
+            exploring = loop.run_in_executor(pool, explore_in_worker, out, seed, size.bps,
+                                             size.max_bps)
         with stages.timed("test_runs"):
             on_stage("held-out run, true graph and robustness runs in the simulator")
             runs = await test_runs(lambda sd, noise: sim_truth(ARENA, sd, noise),
@@ -121,37 +125,45 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
         with stages.timed("rl"):
             rl = await rl_report(out / "rl", "e2", size.rl_steps, seed,
                                  eval_seeds=size.rl_seeds)
-        if learning is not None:
-            on_stage("waiting for exploration and training")
-            with stages.timed("waiting_for_learning"):
-                got = await learning
-        stages.add("exploration", got.exploration["seconds"])
-        stages.add("training", got.train_seconds)
-        clean, model = got.clean, got.model
-        fitting = None if pool is None else loop.run_in_executor(
-            pool, baselines_in_worker, clean, GRU_ITERATIONS)
+        if pool is not None:
+            on_stage("waiting for the exploration")
+            with stages.timed("waiting_for_exploration"):
+                explored = await exploring
+            on_stage(f"training ({size.iters} iterations) in the worker")
+            training = loop.run_in_executor(pool, train_in_worker, out, explored.clean, seed,
+                                            size.iters)
+        clean = explored.clean
         held, graph = runs.held, runs.graph
-        files = [str(out / n) for n in ("dataset.json", "model.pt", "evaluation.json")]
-        draw_graph(graph, held.truth.positions, out / "efsm_graph.png", arena)
-        x = held.data.inputs()
-        t_tree = min(5, len(held.data) - 1)
-        draw_tree(model, x[:t_tree], x[t_tree, :4], SymbolScheme.from_meta(clean.meta),
-                  out / "prediction_tree.png")
-        files += [str(out / "efsm_graph.png"), str(out / "prediction_tree.png")]
-        on_stage("planning quality (network and lookup table)"
-                 + (", the baselines training in the worker" if fitting else ""))
         scheme = SymbolScheme.from_meta(clean.meta)
         goals = sorted({graph.symbol(s) for s in graph.outputs
                         if not graph.symbol(s).endswith("o") and graph.symbol(s) != "E"})
         starts = list(range(3, min(len(held.data), 3 + size.starts)))
-        quality = {}
-        with stages.timed("planning"):
-            for name, m in (("elman", model), ("lookup", LookupTable(scheme, 2).fit(clean))):
-                q = await planning_quality(held.truth, m, held.data, held.saved, starts, goals,
-                                           size.horizon)
-                quality[name] = q
-                on_stage(f"  {name}: success {q['success_rate']:.2f}, median ratio "
-                         f"{q['median_ratio']}")
+
+        async def quality_of(name: str, m: Forecaster) -> dict[str, Any]:
+            with stages.timed(f"planning_{name}"):
+                q = await planning_quality(held.truth, m, held.data, held.saved, starts,
+                                           goals, size.horizon)
+            on_stage(f"  {name}: success {q['success_rate']:.2f}, median ratio "
+                     f"{q['median_ratio']}")
+            return q
+
+        on_stage("planning quality (lookup table, then network)")
+        q_lookup = await quality_of("lookup", LookupTable(scheme, 2).fit(clean))
+        fitting = None
+        if pool is not None:
+            with stages.timed("waiting_for_training"):
+                trained = await training
+            fitting = loop.run_in_executor(pool, baselines_in_worker, clean, GRU_ITERATIONS)
+        stages.add("exploration", explored.exploration["seconds"])
+        stages.add("training", trained.train_seconds)
+        model = trained.model
+        quality = {"elman": await quality_of("elman", model), "lookup": q_lookup}
+        files = [str(out / n) for n in ("dataset.json", "model.pt", "evaluation.json")]
+        draw_graph(graph, held.truth.positions, out / "efsm_graph.png", arena)
+        x = held.data.inputs()
+        t_tree = min(5, len(held.data) - 1)
+        draw_tree(model, x[:t_tree], x[t_tree, :4], scheme, out / "prediction_tree.png")
+        files += [str(out / "efsm_graph.png"), str(out / "prediction_tree.png")]
         write_text_atomic(out / "planning.json", json.dumps(quality, indent=1))
         on_stage(f"planning to {goal_text} and executing")
         with stages.timed("plan"):
@@ -172,8 +184,8 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
                                   "near_red_fraction")}
                   for name, metrics in rl["policies"].items()}
     rep = ev.report
-    return {"preprocessing": {"before": got.before, "after": len(clean)},
-            "train_mse": got.train_mse, "train_seconds": got.train_seconds,
+    return {"preprocessing": {"before": explored.before, "after": len(clean)},
+            "train_mse": trained.train_mse, "train_seconds": trained.train_seconds,
             "horizons": rep["horizons"],
             "baselines": {k: v["horizons"] for k, v in rep["baselines"].items()},
             "situatedness": rep["situatedness"]["resituated_after"],
@@ -181,49 +193,9 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
                              "cases": v["cases"]} for k, v in quality.items()},
             "plan": {k: demo_run[k] for k in ("program", "goal_reached", "distance",
                                                "optimal_distance")},
-            "exploration": got.exploration, "via_serial": serial_speed is not None,
+            "exploration": explored.exploration, "via_serial": serial_speed is not None,
             "rl": rl_numbers, "parallel": pool is not None, "stage_seconds": stages.seconds,
             "files": files}
-
-
-async def explore_stage(out: Path, seed: int, bps: int | None, serial_speed: float | None,
-                        max_bps: int = 400) -> tuple[EfsmDataset, dict[str, Any]]:
-    """Exploration of the efsm arena with on-line training and the default policy, until the
-    stopping rule says stop (`bps` None, at most `max_bps`) or `bps` BPs, in process or
-    (`serial_speed`) through the emulator (training then in a worker process); the dataset and
-    how well the control loop kept time."""
-    from controller.efsm.data.symbols import SymbolScheme
-    from controller.efsm.explore.online import (
-        DEFAULT_POLICY,
-        Learner,
-        OnlineConfig,
-        explore_online,
-        rule_for,
-    )
-    from controller.efsm.explore.policies import make_policy
-    from controller.efsm.explore.run import dataset_meta
-
-    t_explore = time.perf_counter()
-    steps = StepCount()
-    with contextlib.ExitStack() as stack:
-        if serial_speed is None:
-            agent, source = sim_truth(ARENA, seed).agent, f"sim:{ARENA}"
-        else:
-            emu = stack.enter_context(serial_emulator(seed, serial_speed))
-            agent, source = serial_agent(emu, serial_speed), "serial"
-        agent.observers = [steps]
-        meta = dataset_meta(agent, source, seed)
-        async with agent:
-            result = await explore_online(
-                agent, make_policy(DEFAULT_POLICY, seed, SymbolScheme.from_meta(meta)), meta,
-                rule_for(bps, max_bps),
-                Learner(OnlineConfig(seed=seed), background=serial_speed is not None),
-                out=out)
-        agent.observers = []
-    data = result.data
-    return data, {"seconds": round(time.perf_counter() - t_explore, 1), **steps.as_dict(),
-                  "speed": serial_speed, "policy": DEFAULT_POLICY,
-                  "stopped_by": data.meta.stopped_by, "branching_points": len(data)}
 
 
 async def execute_once(held: Any, graph: Any, model: Any, scheme: SymbolScheme,

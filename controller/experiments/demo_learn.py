@@ -2,9 +2,11 @@
 final training, and the baselines; each callable in a worker process.
 
 In simulation nothing the learning side does depends on the test side (held-out run, true
-graph, robustness runs, RL), nor the other way round until scoring: the demo runs the two
-sides at once on two cores. Every random choice comes from the seed and lock-step simulation
-keeps no wall clock, so the numbers are those of the one-process run, bit for bit.
+graph, robustness runs, RL), nor the other way round until planning and scoring: the demo
+runs the two sides at once on two cores (the lookup table's planning while the network
+trains, the baselines while the network plans). Every random choice comes from the seed and
+lock-step simulation keeps no wall clock, so the numbers are those of the one-process run,
+bit for bit.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import asyncio
 import contextlib
 import multiprocessing
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,49 +27,101 @@ if TYPE_CHECKING:
     from controller.efsm.models.elman import ElmanNet
     from controller.efsm.models.gru import GruNet
 
-#: (text) → None: announces a stage (`demo.run_demo`'s on_stage)
-Announce = Callable[[str], None]
-
 
 @dataclass
-class Learned:
-    """What the learning side hands to the test side."""
+class Explored:
+    """The exploration as the rest of the demo needs it."""
 
     clean: EfsmDataset  # the explored run after preprocessing: the training data
     before: int  # BPs before preprocessing
     exploration: dict[str, Any]
+
+
+@dataclass
+class Trained:
     model: ElmanNet | GruNet
     train_mse: float
     train_seconds: float
 
 
-async def learn(out: Path, seed: int, bps: int | None, max_bps: int, iters: int,
-                serial_speed: float | None, on_stage: Announce = lambda text: None,
-                progress: bool = True) -> Learned:
-    """Explore (`demo.explore_stage`), drop re-observations, train the Elman network for
-    `iters` iterations; writes dataset.json, dataset_clean.json and model.pt into `out`."""
+async def explore_clean(out: Path, seed: int, bps: int | None, max_bps: int,
+                        serial_speed: float | None) -> Explored:
+    """Explore (`explore_stage`) and drop re-observations; writes dataset.json and
+    dataset_clean.json into `out`."""
     from controller.efsm.data.dataset import save_dataset
     from controller.efsm.data.preprocess import drop_reobservations
-    from controller.efsm.models.modelfile import save_model
-    from controller.efsm.models.train import TrainConfig, make_model, train
-    from controller.experiments.demo import explore_stage
 
     data, exploration = await explore_stage(out / "dataset.json", seed, bps, serial_speed,
                                             max_bps)
     clean, pre = drop_reobservations(data)
     save_dataset(clean, out / "dataset_clean.json")
-    on_stage(f"training ({iters} iterations)")
+    return Explored(clean, pre.before, exploration)
+
+
+async def explore_stage(out: Path, seed: int, bps: int | None, serial_speed: float | None,
+                        max_bps: int = 400) -> tuple[EfsmDataset, dict[str, Any]]:
+    """Exploration of the efsm arena with on-line training and the default policy, until the
+    stopping rule says stop (`bps` None, at most `max_bps`) or `bps` BPs, in process or
+    (`serial_speed`) through the emulator (training then in a worker process); the dataset and
+    how well the control loop kept time."""
+    from controller.efsm.data.symbols import SymbolScheme
+    from controller.efsm.explore.online import (
+        DEFAULT_POLICY,
+        Learner,
+        OnlineConfig,
+        explore_online,
+        rule_for,
+    )
+    from controller.efsm.explore.policies import make_policy
+    from controller.efsm.explore.run import dataset_meta
+    from controller.experiments.demo import ARENA, StepCount, serial_agent, serial_emulator
+    from controller.experiments.efsm import sim_truth
+
+    t_explore = time.perf_counter()
+    steps = StepCount()
+    with contextlib.ExitStack() as stack:
+        if serial_speed is None:
+            agent, source = sim_truth(ARENA, seed).agent, f"sim:{ARENA}"
+        else:
+            emu = stack.enter_context(serial_emulator(seed, serial_speed))
+            agent, source = serial_agent(emu, serial_speed), "serial"
+        agent.observers = [steps]
+        meta = dataset_meta(agent, source, seed)
+        async with agent:
+            result = await explore_online(
+                agent, make_policy(DEFAULT_POLICY, seed, SymbolScheme.from_meta(meta)), meta,
+                rule_for(bps, max_bps),
+                Learner(OnlineConfig(seed=seed), background=serial_speed is not None),
+                out=out)
+        agent.observers = []
+    data = result.data
+    return data, {"seconds": round(time.perf_counter() - t_explore, 1), **steps.as_dict(),
+                  "speed": serial_speed, "policy": DEFAULT_POLICY,
+                  "stopped_by": data.meta.stopped_by, "branching_points": len(data)}
+
+
+def train_final(out: Path, clean: EfsmDataset, seed: int, iters: int, progress: bool = True
+                ) -> Trained:
+    """The Elman network trained on `clean` for `iters` iterations; writes model.pt."""
+    from controller.efsm.models.modelfile import save_model
+    from controller.efsm.models.train import TrainConfig, make_model, train
+
     model = make_model("elman", clean.n_s, 8, seed)
     fit = train(model, clean, TrainConfig(iterations=iters, seed=seed), progress=progress)
     save_model(model, out / "model.pt", clean, {"train_mse": fit.mse, "seconds": fit.seconds})
-    return Learned(clean, pre.before, exploration, model, fit.mse, fit.seconds)
+    return Trained(model, fit.mse, fit.seconds)
 
 
-def learn_in_worker(out: Path, seed: int, bps: int | None, max_bps: int, iters: int
-                    ) -> Learned:
-    """`learn` in simulation, silent (another process draws the progress bars)."""
+def explore_in_worker(out: Path, seed: int, bps: int | None, max_bps: int) -> Explored:
+    """`explore_clean` in simulation, in a worker process."""
     with torch_threads(1):
-        return asyncio.run(learn(out, seed, bps, max_bps, iters, None, progress=False))
+        return asyncio.run(explore_clean(out, seed, bps, max_bps, None))
+
+
+def train_in_worker(out: Path, clean: EfsmDataset, seed: int, iters: int) -> Trained:
+    """`train_final`, silent (another process draws the progress bars)."""
+    with torch_threads(1):
+        return train_final(out, clean, seed, iters, progress=False)
 
 
 def baselines_in_worker(clean: EfsmDataset, gru_iterations: int) -> Baselines:
