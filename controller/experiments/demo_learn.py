@@ -1,0 +1,188 @@
+"""The learning side of `khepera demo`: exploration with on-line training, preprocessing and the
+final training, and the baselines; each callable in a worker process.
+
+In simulation nothing the learning side does depends on the test side (held-out run, true
+graph, robustness runs, RL), nor the other way round until planning and scoring: the demo
+runs the two sides at once on two cores (the lookup table's planning while the network
+trains, the baselines while the network plans). Every random choice comes from the seed and
+lock-step simulation keeps no wall clock, so the numbers are those of the one-process run,
+bit for bit.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import multiprocessing
+import time
+from collections.abc import Iterator
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from controller.efsm.data.dataset import EfsmDataset
+    from controller.efsm.evaluation.report import Baselines
+    from controller.efsm.models.elman import ElmanNet
+    from controller.efsm.models.gru import GruNet
+
+
+@dataclass
+class Explored:
+    """The exploration as the rest of the demo needs it."""
+
+    clean: EfsmDataset  # the explored run after preprocessing: the training data
+    before: int  # BPs before preprocessing
+    exploration: dict[str, Any]
+
+
+@dataclass
+class Trained:
+    model: ElmanNet | GruNet
+    train_mse: float
+    train_seconds: float
+
+
+async def explore_clean(out: Path, seed: int, bps: int | None, max_bps: int,
+                        serial_speed: float | None) -> Explored:
+    """Explore (`explore_stage`) and drop re-observations; writes dataset.json and
+    dataset_clean.json into `out`."""
+    from controller.efsm.data.dataset import save_dataset
+    from controller.efsm.data.preprocess import drop_reobservations
+
+    data, exploration = await explore_stage(out / "dataset.json", seed, bps, serial_speed,
+                                            max_bps)
+    clean, pre = drop_reobservations(data)
+    save_dataset(clean, out / "dataset_clean.json")
+    return Explored(clean, pre.before, exploration)
+
+
+async def explore_stage(out: Path, seed: int, bps: int | None, serial_speed: float | None,
+                        max_bps: int = 400) -> tuple[EfsmDataset, dict[str, Any]]:
+    """Exploration of the efsm arena with on-line training and the default policy, until the
+    stopping rule says stop (`bps` None, at most `max_bps`) or `bps` BPs, in process or
+    (`serial_speed`) through the emulator (training then in a worker process); the dataset and
+    how well the control loop kept time."""
+    from controller.efsm.data.symbols import SymbolScheme
+    from controller.efsm.explore.online import (
+        DEFAULT_POLICY,
+        Learner,
+        OnlineConfig,
+        explore_online,
+        rule_for,
+    )
+    from controller.efsm.explore.policies import make_policy
+    from controller.efsm.explore.run import dataset_meta
+    from controller.experiments.demo import ARENA, StepCount, serial_agent, serial_emulator
+    from controller.experiments.efsm import sim_truth
+
+    t_explore = time.perf_counter()
+    steps = StepCount()
+    with contextlib.ExitStack() as stack:
+        if serial_speed is None:
+            agent, source = sim_truth(ARENA, seed).agent, f"sim:{ARENA}"
+        else:
+            emu = stack.enter_context(serial_emulator(seed, serial_speed))
+            agent, source = serial_agent(emu, serial_speed), "serial"
+        agent.observers = [steps]
+        meta = dataset_meta(agent, source, seed)
+        async with agent:
+            result = await explore_online(
+                agent, make_policy(DEFAULT_POLICY, seed, SymbolScheme.from_meta(meta)), meta,
+                rule_for(bps, max_bps),
+                Learner(OnlineConfig(seed=seed), background=serial_speed is not None),
+                out=out)
+        agent.observers = []
+    data = result.data
+    return data, {"seconds": round(time.perf_counter() - t_explore, 1), **steps.as_dict(),
+                  "speed": serial_speed, "policy": DEFAULT_POLICY,
+                  "stopped_by": data.meta.stopped_by, "branching_points": len(data)}
+
+
+def train_final(out: Path, clean: EfsmDataset, seed: int, iters: int, progress: bool = True
+                ) -> Trained:
+    """The Elman network trained on `clean` for `iters` iterations; writes model.pt."""
+    from controller.efsm.models.modelfile import save_model
+    from controller.efsm.models.train import TrainConfig, make_model, train
+
+    model = make_model("elman", clean.n_s, 8, seed)
+    fit = train(model, clean, TrainConfig(iterations=iters, seed=seed), progress=progress)
+    save_model(model, out / "model.pt", clean, {"train_mse": fit.mse, "seconds": fit.seconds})
+    return Trained(model, fit.mse, fit.seconds)
+
+
+def explore_in_worker(out: Path, seed: int, bps: int | None, max_bps: int) -> Explored:
+    """`explore_clean` in simulation, in a worker process."""
+    with torch_threads(1):
+        return asyncio.run(explore_clean(out, seed, bps, max_bps, None))
+
+
+def train_in_worker(out: Path, clean: EfsmDataset, seed: int, iters: int) -> Trained:
+    """`train_final`, silent (another process draws the progress bars)."""
+    with torch_threads(1):
+        return train_final(out, clean, seed, iters, progress=False)
+
+
+def baselines_in_worker(clean: EfsmDataset, gru_iterations: int) -> Baselines:
+    """The evaluation's baselines (`report.fit_baselines`, its default seed), silent."""
+    from controller.efsm.evaluation.report import fit_baselines
+    with torch_threads(1):
+        return fit_baselines(clean, gru_iterations=gru_iterations)
+
+
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """PyTorch's intra-op threads set to `n` inside the block.
+
+    The demo's networks are tiny (4–8 hidden units, a few hundred rows): a second thread buys
+    nothing, and where the other core is busy (another program, or the demo's own worker
+    process) every op waits for a thread that is not scheduled. Under a load average of 6.8
+    on 2 cores one thread trained the GRU 4× and rolled programs out 60× faster than two,
+    with the same numbers to the last bit (bench/RESULTS.md, "Demo time")."""
+    import torch
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+@contextlib.contextmanager
+def worker(wanted: bool) -> Iterator[Executor | None]:
+    """One spawned worker process when `wanted`, shut down on leaving; else None."""
+    if not wanted:
+        yield None
+        return
+    # spawn: a fresh interpreter, no copy of the event loop or of torch's threads
+    pool = ProcessPoolExecutor(1, multiprocessing.get_context("spawn"))
+    try:
+        yield pool
+    except BaseException:
+        # Ctrl-C or a failure on this side: do not sit out the worker's minute of exploration
+        # (the executor has no public way to stop a running task before Python 3.14).
+        for proc in (getattr(pool, "_processes", None) or {}).values():
+            proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+class Stages:
+    """Wall seconds of the demo's pieces, for the summary's "stage_seconds" (pieces run at once
+    overlap, so they need not add up to the total)."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    @contextlib.contextmanager
+    def timed(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = round(time.perf_counter() - t0, 1)
+
+    def add(self, name: str, seconds: float) -> None:
+        self.seconds[name] = round(seconds, 1)
