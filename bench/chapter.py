@@ -4,7 +4,8 @@ to "green reached" and execute, for several exploration seeds (issue 14).
 Run: .venv/bin/python bench/chapter.py [--regime chapter|default] [--seeds 0 1 2]
      [--keep DIR [--reuse]]
 Prints per seed: N → M branching points after preprocessing, the training MSE, the planned
-program, and the executed distance against the optimum of the arena's true EFSM graph.
+program with the model's prediction after each of its decisions (symbol, d), and the executed
+distance against the optimum of the arena's true EFSM graph.
 """
 
 from __future__ import annotations
@@ -37,7 +38,9 @@ async def one(seed: int, regime: str, folder: Path, reuse: bool = False) -> dict
     pre = trained.preprocessing
     return {"seed": seed, "regime": regime, "before": pre.before, "after": pre.after,
             "train_mse": round(trained.fit.mse, 4), "program": out["program"],
+            "predicted": [f"{y['symbol']} d={y['d']}" for y in out["predicted"]],
             "executed": [s["decision"] for s in out["executed"]],
+            "replans": out["replans"], "mispredictions": out["mispredictions"],
             "goal_reached": out["goal_reached"], "distance": round(out["distance"], 4),
             "optimal_distance": round(out["optimal_distance"], 4),
             "start_state": out["start_state"], "seconds": round(time.perf_counter() - t0, 1)}
