@@ -79,13 +79,14 @@ def test_train_cli_regime_chapter_records_it(tmp_path: Path) -> None:
 @pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_refractory_off_leaves_the_reobservations_to_preprocessing(tmp_path: Path) -> None:
-    # chapter arena, seed 1: the robot sees red again right after its first sighting
-    asyncio.run(chapter_explore_run(tmp_path / "off.json", 1, "chapter", branching_points=12))
+    # chapter arena, seed 1: the robot sees red again right after its first sighting, and
+    # once more within 16 BPs
+    asyncio.run(chapter_explore_run(tmp_path / "off.json", 1, "chapter", branching_points=16))
     off = load_dataset(tmp_path / "off.json")
-    assert len(off) == 12 and off.meta.notes["refractory_mm"] == 0.0
+    assert len(off) == 16 and off.meta.notes["refractory_mm"] == 0.0
     _, report_off = drop_reobservations(off)
     result = CliRunner().invoke(app, ["efsm", "explore", "--arena", "chapter", "--seed", "1",
-                                      "--branching-points", "12", "--policy", "random",
+                                      "--branching-points", "16", "--policy", "random",
                                       "--out", str(tmp_path / "on.json")])
     assert result.exit_code == 0, result.output
     _, report_on = drop_reobservations(load_dataset(tmp_path / "on.json"))
