@@ -131,19 +131,26 @@ def evaluate_cmd(
                      ] = "chapter",
     seed: Annotated[int, typer.Option(help="seed of the held-out exploration")] = 1,
     branching_points: Annotated[int, typer.Option(min=10)] = 60,
-    horizon: Annotated[int, typer.Option(min=1, max=10)] = 5,
+    horizon: Annotated[int, typer.Option(min=1, max=16)] = 5,
     noise_s: Annotated[float, typer.Option(min=0.0, max=0.5)] = 0.03,
     miss: Annotated[float, typer.Option(min=0.0, max=0.99)] = 0.0,
+    max_rows: Annotated[int, typer.Option(
+        min=1, help="(start, program) rows scored at most; beyond, programs (and starts) are "
+        "sampled [default: 16384: horizon 10 is sampled, 5 is not]")] = 16_384,
+    sample_seed: Annotated[int, typer.Option(help="seed of the program sample and of the "
+                                             "bootstrap intervals")] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
     out: Annotated[Path | None, typer.Option(help="also write the report here")] = None,
 ) -> None:
-    """Closed-loop multi-step evaluation of all 2^horizon programs against ground truth."""
+    """Closed-loop multi-step evaluation of all 2^horizon programs against ground truth
+    (sampled beyond --max-rows, with 95 % intervals)."""
     if out is not None:
         check_output_path(out)
     from controller.experiments.efsm import evaluate_run
 
     report = run_async(evaluate_run(model_path, arena, graph, seed, branching_points, horizon,
-                                    noise_s, miss, progress=True))
+                                    noise_s, miss, progress=True, max_rows=max_rows,
+                                    sample_seed=sample_seed))
     _emit(report, as_json, out)
 
 
@@ -156,7 +163,13 @@ def _emit(report: dict[str, Any], as_json: bool, out: Path | None) -> None:
         typer.echo(text)
     else:
         for h, m in report["horizons"].items():
-            typer.echo(f"horizon {h}: mse {m['mse']:.4f} symbols {m['symbol_accuracy']:.2f}")
+            lo, hi = m.get("symbol_accuracy_95", (m["symbol_accuracy"],) * 2)
+            typer.echo(f"horizon {h}: mse {m['mse']:.4f} symbols {m['symbol_accuracy']:.2f} "
+                       f"(95 % {lo:.2f}–{hi:.2f} over starts)")
+        if "sampled" in report and not report["sampled"]["exhaustive"]:
+            sp = report["sampled"]
+            typer.echo(f"sampled {sp['programs']} of {sp['of_programs']} programs from "
+                       f"{sp['starts']} of {sp['of_starts']} starts (seed {sp['seed']})")
         if "coverage" in report:
             from controller.efsm.evaluation.coverage import coverage_lines
 

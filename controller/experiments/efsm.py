@@ -225,12 +225,15 @@ def train_run(data: Path, out: Path, iterations: int = 5000, hidden: int = 8,
 async def evaluate_run(model_path: Path, arena: str | None = None, graph: str = "chapter",
                        seed: int = 1, branching_points: int = 60, horizon: int = 5,
                        noise_s: float = 0.03, miss: float = 0.0,
-                       progress: bool = False) -> dict[str, Any]:
+                       progress: bool = False, max_rows: int | None = None,
+                       sample_seed: int = 0) -> dict[str, Any]:
     """Closed-loop multi-step evaluation of all 2^horizon programs on a held-out run of `seed`:
     in the simulated `arena` against the simulator's ground truth, else against the synthetic
-    `graph` ("chapter")."""
-    from controller.efsm.evaluation.heldout import sim_evaluation
+    `graph` ("chapter"); beyond `max_rows` (start, program) rows, programs drawn from
+    `sample_seed` (`controller.efsm.evaluation.sampling`)."""
+    from controller.efsm.evaluation.heldout import graph_truth, sim_evaluation
     from controller.efsm.evaluation.report import evaluation_report
+    from controller.efsm.evaluation.sampling import DEFAULT_MAX_ROWS
     from controller.efsm.models.modelfile import load_model
     from controller.efsm.truth.graph import chapter_graph
 
@@ -241,17 +244,15 @@ async def evaluate_run(model_path: Path, arena: str | None = None, graph: str = 
         ev = await sim_evaluation(model, train_data,
                                   lambda sd, noise: sim_truth(arena, sd, noise),
                                   f"sim:{arena}", seed, horizon, branching_points,
-                                  progress=progress)
+                                  progress=progress, max_rows=max_rows or DEFAULT_MAX_ROWS,
+                                  sample_seed=sample_seed)
         await ev.held.truth.agent.__aexit__(None, None, None)
         return {**ev.report, "train_info": info}
     g = chapter_graph()
     test = g.walk(branching_points, np.random.default_rng(seed), noise_s=noise_s,
                   noise_d=0.02, miss=miss)
-
-    def truth(t: int, programs: np.ndarray) -> np.ndarray:
-        return np.stack([g.truth(test.points[t].state or "", p) for p in programs])
-
-    report = evaluation_report(model, train_data, test, truth, horizon=horizon,
-                               progress=progress, graph=g)
+    report = evaluation_report(model, train_data, test, graph_truth(g, test), horizon=horizon,
+                               progress=progress, graph=g,
+                               max_rows=max_rows or DEFAULT_MAX_ROWS, sample_seed=sample_seed)
     report["test"] = {"graph": graph, "seed": seed, "noise_s": noise_s, "miss": miss}
     return report

@@ -72,10 +72,22 @@ class SymbolScheme:
 
     def symbols(self, s: npt.ArrayLike) -> npt.NDArray[np.str_]:
         """Symbols of an array (..., n_s) of sensory vectors, shape (...)."""
-        arr = np.asarray(s, dtype=np.float64)
-        flat = arr.reshape(-1, arr.shape[-1])
-        out = np.array([self.symbol(row) for row in flat], dtype="<U4")
-        return out.reshape(arr.shape[:-1])
+        # Vectorised: horizon-10 evaluation names millions of predictions, one Python call
+        # each cost seconds per model. Row by row it is exactly `symbol`.
+        v = np.asarray(s, dtype=np.float64)
+        n = v.shape[-1]
+        i = np.argmax(v, axis=-1)
+        top = np.take_along_axis(v, i[..., None], axis=-1)[..., 0]
+        second = np.sort(v, axis=-1)[..., -2] if n > 1 else np.full(top.shape, -np.inf)
+        reached = np.array([self.short(c, True) for c in range(n)], dtype="<U4")
+        observed = np.array([self.short(c, False) for c in range(n)], dtype="<U4")
+        out = np.full(top.shape, UNCLEAR, dtype="<U4")
+        is_obs = np.abs(top - self.observed) <= self.tolerance
+        out[is_obs] = observed[i[is_obs]]
+        is_reached = np.abs(top - self.reached) <= self.tolerance
+        out[is_reached] = reached[i[is_reached]]
+        out[second > top - self.tolerance] = UNCLEAR
+        return out
 
     def prototype(self, symbol: str) -> npt.NDArray[np.float64]:
         """The ideal s of a symbol (used by the lookup baseline and synthetic machines)."""

@@ -160,12 +160,14 @@ class Coverage:
 
 
 def coverage(graph: EfsmGraph, train: EfsmDataset, test: EfsmDataset, starts: Sequence[int],
-             horizon: int, scheme: SymbolScheme, locate: Locator) -> Coverage:
+             horizon: int, scheme: SymbolScheme, locate: Locator,
+             programs: IntArray | None = None) -> Coverage:
     """Visited pairs of `train`, covered rows and the ceiling oracle from the test `starts`
-    (whose recorded states are the graph's), on the graph alone: no simulation."""
+    (whose recorded states are the graph's), on the graph alone: no simulation. `programs`
+    (P, horizon): the rows' programs, default every program."""
     seen = visited_pairs(graph, train, locate)
     guess = Guess(train, scheme)
-    programs = all_programs(horizon)
+    programs = all_programs(horizon) if programs is None else programs
     symbols = {q: scheme.symbol(out) for q, out in graph.outputs.items()}
     n_s = test.n_s
     by_state: dict[str, Paths] = {}

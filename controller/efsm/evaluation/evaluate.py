@@ -60,13 +60,18 @@ class ProgramErrors:
 
 
 def program_errors(model: Forecaster, data: EfsmDataset, truth: GroundTruth, horizon: int,
-                   starts: Sequence[int], scheme: SymbolScheme) -> ProgramErrors:
-    """Closed-loop predictions of every program from every start, scored against `truth`."""
+                   starts: Sequence[int], scheme: SymbolScheme,
+                   programs: IntArray | None = None) -> ProgramErrors:
+    """Closed-loop predictions of `programs` (P, horizon) — default every program — from
+    every start, scored against `truth`."""
     if not starts:
         raise ValueError("no starting branching points to evaluate from")
     n_s = data.n_s
     x = data.inputs()
-    programs = all_programs(horizon)
+    if programs is None:
+        programs = all_programs(horizon)
+    elif programs.ndim != 2 or programs.shape[1] != horizon:
+        raise ValueError(f"programs of shape {programs.shape} are not of length {horizon}")
     sq_s, sq_d, hits = [], [], []
     for t in starts:
         pred = rollout_programs(model, x[:t], x[t, : n_s + 1], programs)
@@ -81,9 +86,10 @@ def program_errors(model: Forecaster, data: EfsmDataset, truth: GroundTruth, hor
 
 
 def horizon_metrics(model: Forecaster, data: EfsmDataset, truth: GroundTruth, horizon: int,
-                    starts: Sequence[int], scheme: SymbolScheme) -> dict[str, dict[str, float]]:
+                    starts: Sequence[int], scheme: SymbolScheme,
+                    programs: IntArray | None = None) -> dict[str, dict[str, float]]:
     """Per horizon h = 1..k: mse, rmse, mse_s, mse_d and symbol_accuracy over starts × programs."""
-    return program_errors(model, data, truth, horizon, starts, scheme).metrics()
+    return program_errors(model, data, truth, horizon, starts, scheme, programs).metrics()
 
 
 def one_step_mse(model: ElmanNet | GruNet | LookupTable | Cscg, data: EfsmDataset,

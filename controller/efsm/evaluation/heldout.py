@@ -17,10 +17,11 @@ import numpy as np
 from controller.efsm.data.dataset import EfsmDataset
 from controller.efsm.data.symbols import SymbolScheme
 from controller.efsm.evaluation.coverage import by_place
-from controller.efsm.evaluation.evaluate import GroundTruth, horizon_metrics
+from controller.efsm.evaluation.evaluate import GroundTruth, program_errors
 from controller.efsm.evaluation.report import evaluation_report
+from controller.efsm.evaluation.sampling import DEFAULT_MAX_ROWS, add_intervals, choose_rows
 from controller.efsm.explore.run import dataset_meta, explore, random_decider
-from controller.efsm.models.forecaster import Forecaster, IntArray, all_programs
+from controller.efsm.models.forecaster import Forecaster, IntArray
 from controller.efsm.truth.graph import EfsmGraph
 from controller.efsm.truth.sim import Saved, SimGroundTruth, StateNamer
 
@@ -57,21 +58,54 @@ async def complete_graph(held: HeldOut, progress: bool = False) -> EfsmGraph:
 
 
 def graph_truth(graph: EfsmGraph, data: EfsmDataset) -> GroundTruth:
+    """The truth of programs from BP t: the graph's rollout from t's recorded state, all
+    programs one step at a time through integer tables (a Python walk per program cost
+    seconds at horizon 10). KeyError, as `EfsmGraph.rollout`, where a program leaves the
+    graph's known arcs."""
+    names = sorted(graph.outputs)
+    index = {q: i for i, q in enumerate(names)}
+    nxt = np.full((len(names), 2), -1, dtype=np.int64)
+    dist = np.zeros((len(names), 2))
+    for (q, a), tr in graph.transitions.items():
+        nxt[index[q], a], dist[index[q], a] = index[tr.target], tr.d
+    outputs = np.array([graph.outputs[q] for q in names], dtype=np.float64)
+
     def truth(t: int, programs: IntArray) -> np.ndarray:
-        return np.stack([graph.truth(data.points[t].state or "", p) for p in programs])
+        state = data.points[t].state or ""
+        if state not in index:
+            raise KeyError(state)
+        progs = np.asarray(programs, dtype=np.int64)
+        at = np.full(len(progs), index[state], dtype=np.int64)
+        out = np.empty((*progs.shape, outputs.shape[1] + 1))
+        for j in range(progs.shape[1]):
+            a = progs[:, j]
+            to = nxt[at, a]
+            if (to < 0).any():
+                i = int(np.argmax(to < 0))
+                raise KeyError((names[at[i]], int(a[i])))
+            out[:, j, :-1], out[:, j, -1] = outputs[to], dist[at, a]
+            at = to
+        return out
     return truth
 
 
 def known_starts(graph: EfsmGraph, data: EfsmDataset, horizon: int, warmup: int) -> list[int]:
-    """Starts from which every program of the horizon can be rolled out on the graph."""
-    progs = all_programs(horizon)
+    """Starts from which every program of the horizon can be rolled out on the graph: those
+    whose state, and every state reachable from it in fewer than `horizon` decisions, has
+    both arcs (a breadth-first search, not 2^horizon rollouts)."""
+    whole = {q for q in graph.outputs if all((q, a) in graph.transitions for a in (0, 1))}
     ok = []
     for t in range(warmup, len(data)):
-        try:
-            graph_truth(graph, data)(t, progs)
-        except KeyError:
-            continue
-        ok.append(t)
+        frontier = {data.points[t].state or ""}
+        seen: set[str] = set()
+        for _ in range(horizon):
+            if not frontier <= whole:
+                break
+            seen |= frontier
+            frontier = {graph.transitions[(q, a)].target for q in frontier
+                        for a in (0, 1)} - seen
+        else:
+            ok.append(t)
     return ok
 
 
@@ -95,8 +129,10 @@ async def _opened(factory: TruthFactory, seed: int, noise: float | None,
 async def sim_evaluation(model: Forecaster, train_data: EfsmDataset, factory: TruthFactory,
                          source: str, seed: int, horizon: int = 5, n: int = 60,
                          noise_sigma: float = 16.0, miss: float = 0.1, warmup: int = 3,
-                         progress: bool = False, gru_iterations: int = 2000) -> Evaluation:
-    """The issue-6 report on a held-out run of `seed`, plus robustness runs.
+                         progress: bool = False, gru_iterations: int = 2000,
+                         max_rows: int = DEFAULT_MAX_ROWS, sample_seed: int = 0) -> Evaluation:
+    """The issue-6 report on a held-out run of `seed`, plus robustness runs (scored on the
+    same programs as the main run; `max_rows`, `sample_seed`: see `evaluation_report`).
 
     The main rig's drivers stay open in the returned `held` (for planning from its BPs)."""
     truth = factory(seed, None)
@@ -108,14 +144,21 @@ async def sim_evaluation(model: Forecaster, train_data: EfsmDataset, factory: Tr
     report = evaluation_report(model, train_data, held.data,  # type: ignore[arg-type]
                                graph_truth(graph, held.data), horizon=horizon, warmup=warmup,
                                progress=progress, gru_iterations=gru_iterations, graph=graph,
-                               locate=by_place(truth.namer, scheme))
+                               locate=by_place(truth.namer, scheme), max_rows=max_rows,
+                               sample_seed=sample_seed)
+    programs = choose_rows(list(range(warmup, len(held.data))), horizon, max_rows,
+                           sample_seed).programs
 
     async def robust(noise: float | None, p_miss: float, rseed: int) -> dict[str, Any]:
         async def body(t: SimGroundTruth) -> dict[str, Any]:
             h = await held_out_run(t, n, rseed, source, miss=p_miss, progress=progress)
             ok = known_starts(graph, h.data, horizon, warmup)
-            return {"starts": len(ok), "horizons": horizon_metrics(
-                model, h.data, graph_truth(graph, h.data), horizon, ok, scheme) if ok else {}}
+            if not ok:
+                return {"starts": 0, "horizons": {}}
+            err = program_errors(model, h.data, graph_truth(graph, h.data), horizon, ok,
+                                 scheme, programs)
+            return {"starts": len(ok),
+                    "horizons": add_intervals(err.metrics(), err.hits, len(ok), sample_seed)}
         return dict(await _opened(factory, rseed, noise, body, truth.namer))
 
     report["robustness"] = {

@@ -10,10 +10,16 @@ from controller.efsm.data.symbols import SymbolScheme
 from controller.efsm.evaluation.coverage import Locator, by_name, coverage, coverage_block
 from controller.efsm.evaluation.evaluate import (
     GroundTruth,
-    horizon_metrics,
+    ProgramErrors,
     one_step_mse,
     program_errors,
     situatedness,
+)
+from controller.efsm.evaluation.sampling import (
+    DEFAULT_MAX_ROWS,
+    add_intervals,
+    choose_rows,
+    interval_block,
 )
 from controller.efsm.evaluation.world import outcome_counts, world_scores
 from controller.efsm.models.cscg import Cscg, CscgConfig
@@ -28,9 +34,15 @@ def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
                       test_data: EfsmDataset, truth: GroundTruth, horizon: int = 5,
                       warmup: int = 3, gru_hidden: int = 4, gru_iterations: int = 2000,
                       lookup_order: int = 2, seed: int = 0, progress: bool = False,
-                      graph: EfsmGraph | None = None, locate: Locator | None = None
+                      graph: EfsmGraph | None = None, locate: Locator | None = None,
+                      max_rows: int = DEFAULT_MAX_ROWS, sample_seed: int = 0
                       ) -> dict[str, Any]:
     """Closed-loop metrics from every test BP after `warmup` (so each start has a context).
+
+    Every (start, program) row is scored while there are at most `max_rows`; beyond, programs
+    (and, if need be, starts) are drawn from `sample_seed` (`evaluation.sampling`), the
+    report's "sampled" entry says how many, and every model's horizons carry 95 % intervals
+    of their symbol accuracy (bootstrap over starts, and Wilson over rows).
 
     With the true `graph` (the test BPs carry its state names) the report also has the
     "coverage" block of the model and the "world" block (`evaluation.world`: the outcome
@@ -42,7 +54,8 @@ def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
     costs ~8 ms per iteration here, and it converges faster.
     """
     scheme = SymbolScheme.from_meta(train_data.meta)
-    starts = list(range(warmup, len(test_data)))
+    rows = choose_rows(list(range(warmup, len(test_data))), horizon, max_rows, sample_seed)
+    starts, programs = rows.starts, rows.programs
     gru = make_model("gru", train_data.n_s, gru_hidden, seed)
     gru_fit = train(gru, train_data, TrainConfig(iterations=gru_iterations, seed=seed), progress)
     lookup = LookupTable(scheme, lookup_order).fit(train_data)
@@ -50,26 +63,32 @@ def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
     cscg = Cscg(scheme, CscgConfig(seed=seed)).fit(train_data)
     cscg_seconds = time.perf_counter() - cscg_start
 
-    def block(m: ElmanNet | GruNet | LookupTable | Cscg) -> dict[str, Any]:
-        return {"train_mse": one_step_mse(m, train_data),
-                "horizons": horizon_metrics(m, test_data, truth, horizon, starts, scheme)}
+    def scored(m: ElmanNet | GruNet | LookupTable | Cscg) -> tuple[ProgramErrors,
+                                                                   dict[str, Any]]:
+        err = program_errors(m, test_data, truth, horizon, starts, scheme, programs)
+        return err, add_intervals(err.metrics(), err.hits, len(starts), sample_seed)
 
-    errors = program_errors(model, test_data, truth, horizon, starts, scheme)
-    main = {"train_mse": one_step_mse(model, train_data), "horizons": errors.metrics()}
+    def block(m: ElmanNet | GruNet | LookupTable | Cscg) -> dict[str, Any]:
+        return {"train_mse": one_step_mse(m, train_data), "horizons": scored(m)[1]}
+
+    errors, horizons = scored(model)
+    main = {"train_mse": one_step_mse(model, train_data), "horizons": horizons}
     extra: dict[str, Any] = {}
     if graph is not None:
         located = locate or by_name(graph)
-        cov = coverage(graph, train_data, test_data, starts, horizon, scheme, located)
+        cov = coverage(graph, train_data, test_data, starts, horizon, scheme, located,
+                       programs)
         extra["coverage"] = coverage_block(cov, errors)
         outcomes = outcome_counts(graph, [(train_data, located),
                                           (test_data, lambda p: p.state)])
         extra["world"] = world_scores(model, graph, test_data, starts, horizon, scheme,
-                                      outcomes).block()
+                                      outcomes, programs).block()
     return {
         "train_mse": main["train_mse"], "horizons": main["horizons"],
         "baselines": {"lookup": block(lookup), "gru": {**block(gru), "seconds": gru_fit.seconds},
                       "cscg": {**block(cscg), "seconds": cscg_seconds}},
         "situatedness": situatedness(model, test_data, max_window=min(8, len(test_data) - 2)),
-        "test_points": len(test_data), "starts": len(starts), "programs": 2**horizon,
+        "test_points": len(test_data), "starts": len(starts), "programs": len(programs),
+        "sampled": rows.block(), "interval": interval_block(sample_seed),
         **extra,
     }

@@ -38,6 +38,7 @@ from controller.efsm.evaluation.coverage import Locator, Pair
 from controller.efsm.models.forecaster import (
     FloatArray,
     Forecaster,
+    IntArray,
     all_programs,
     rollout_programs,
 )
@@ -96,10 +97,12 @@ def world_scores(
     horizon: int,
     scheme: SymbolScheme,
     outcomes: Outcomes,
+    programs: IntArray | None = None,
 ) -> WorldScores:
     """The model's closed-loop predictions of every program from every start (rows as in
-    `evaluate.program_errors`) scored against the outcome distributions."""
-    programs = all_programs(horizon)
+    `evaluate.program_errors`) scored against the outcome distributions; `programs`
+    (P, horizon): the rows' programs, default every program."""
+    programs = all_programs(horizon) if programs is None else programs
     x = test.inputs()
     symbol = {q: scheme.symbol(s) for q, s in graph.outputs.items()}
     probs = {pair: (sum(c for c, _ in o.values()), o) for pair, o in outcomes.items()}
