@@ -33,6 +33,11 @@ def plan_cmd(
     from_start: Annotated[bool, typer.Option(
         "--from-start", help="plan from the arena's start pose (the chapter's example)")
     ] = False,
+    replan: Annotated[str, typer.Option(
+        help="with --execute: every (re-plan at each BP) | misprediction (follow the plan "
+        "until a BP shows another symbol than predicted)")] = "every",
+    max_replans: Annotated[int | None, typer.Option(
+        min=0, help="with --execute: most re-plans, then stop [default: no bound]")] = None,
     as_json: Annotated[bool, typer.Option("--json")] = False,
     view: Annotated[str | None, typer.Option(help=VIEW_HELP)] = None,
 ) -> None:
@@ -40,7 +45,8 @@ def plan_cmd(
     from controller.experiments.plan import plan
 
     out = run_async(plan(model_path, goal, sim, port, camera, speed, run, horizon, budget,
-                         warmup, seed, view, from_start))
+                         warmup, seed, view, from_start, replan=replan,
+                         max_replans=max_replans))
     if as_json:
         typer.echo(json.dumps(out, indent=1))
         return
@@ -53,4 +59,5 @@ def plan_cmd(
             typer.echo(f"  executed {step['decision']} → {step['symbol']:>2} "
                        f"d={step['d']:.3f}{flag}")
         typer.echo(f"goal reached: {out['goal_reached']}, distance {out['distance']:.3f}"
-                   f" (optimal {out['optimal_distance']})")
+                   f" (optimal {out['optimal_distance']}), {out['replans']} re-plans "
+                   f"({out['reason']})")

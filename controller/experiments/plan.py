@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import contextlib
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -22,18 +22,19 @@ if TYPE_CHECKING:
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.explore.agent import BranchingAgent
     from controller.efsm.models.forecaster import Forecaster
-    from controller.efsm.planning.execute import Planner
+    from controller.efsm.planning.execute import Planner, Replan
     from controller.efsm.truth.sim import SimGroundTruth
     from controller.view.live import LiveView
 
 
 async def plan_run(model: Forecaster, scheme: SymbolScheme, agent: BranchingAgent,
                    truth: SimGroundTruth | None, goal_text: str, horizon: int, budget: int,
-                   warmup: int, seed: int, run: bool, live: LiveView | None = None
+                   warmup: int, seed: int, run: bool, live: LiveView | None = None,
+                   replan: Replan = "every", max_replans: int | None = None
                    ) -> dict[str, Any]:
     """Plan (and with `run`, execute) from where the agent (drivers open) reaches its next BP.
     `live`: the page is told of every BP, plan and re-plan (the ground truth's rollouts are
-    not shown)."""
+    not shown). `replan`, `max_replans`: see `controller.efsm.planning.execute`."""
     from controller.efsm.data.symbols import parse_goal
     from controller.efsm.evaluation.quality import optimal
     from controller.efsm.planning.execute import describe, execute
@@ -72,7 +73,8 @@ async def plan_run(model: Forecaster, scheme: SymbolScheme, agent: BranchingAgen
         on_bp = bp_hook(panel, live.hub, scheme)
     if run:
         result = await execute(agent, model, history, event, goal, horizon, budget,
-                               planner=planner, on_bp=on_bp)
+                               planner=planner, on_bp=on_bp, replan=replan,
+                               max_replans=max_replans)
         out.update(result.as_dict())
     else:
         plan = planner(model, history, np.array([*event.s, event.d]), goal, horizon)
@@ -85,8 +87,8 @@ async def plan_run(model: Forecaster, scheme: SymbolScheme, agent: BranchingAgen
 async def plan(model_path: Path, goal: str = "green-reached", sim: str | None = None,
                port: str | None = None, camera: str | None = None, speed: float = 1.0,
                run: bool = False, horizon: int = 5, budget: int = 8, warmup: int = 0,
-               seed: int = 0, view: str | None = None, from_start: bool = False
-               ) -> dict[str, Any]:
+               seed: int = 0, view: str | None = None, from_start: bool = False,
+               replan: str = "every", max_replans: int | None = None) -> dict[str, Any]:
     """`plan_run` with the model file's network on the simulated arena `sim`, or on the robot
     at `port` with its `camera`. `from_start`: from the first BP after the arena's start pose,
     blank context (simulation only, no warm-up). Everything is checked before a wheel turns."""
@@ -95,6 +97,8 @@ async def plan(model_path: Path, goal: str = "green-reached", sim: str | None = 
 
     if (sim is None) == (port is None) or (port is not None and camera is None):
         raise InputError("give --sim ARENA, or --port URL and --camera URL")
+    if replan not in ("every", "misprediction"):
+        raise InputError(f"--replan {replan!r}: expected 'every' or 'misprediction'")
     if from_start and sim is None:
         raise InputError("--from-start needs --sim ARENA (a robot starts where it stands)")
     if from_start and warmup:
@@ -115,7 +119,7 @@ async def plan(model_path: Path, goal: str = "green-reached", sim: str | None = 
                                   f"sim:{sim}" if sim is not None else f"serial:{port}")
     async with live or contextlib.nullcontext(), agent:
         out = await plan_run(model, scheme, agent, truth, goal, horizon, budget, warmup, seed,
-                             run, live)
+                             run, live, cast("Replan", replan), max_replans)
     if from_start and start_pose is not None:
         out["from_start"] = True
         out["start_pose"] = [round(start_pose[0], 1), round(start_pose[1], 1),

@@ -9,6 +9,7 @@ single steps (0.7), and at horizon 6 (too short for it) one double step as late 
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import cast
 
 import numpy as np
@@ -19,6 +20,8 @@ from controller.efsm.explore.agent import BranchingAgent
 from controller.efsm.planning.execute import execute
 from controller.efsm.planning.planner import plan_exhaustive, plan_pruned
 from controller.efsm.truth.graph import EfsmGraph, GraphForecaster, GraphRollout, Transition
+from controller.experiments.errors import InputError
+from controller.experiments.plan import plan
 from tests.planner.test_execute import GraphAgent
 
 SCHEME = SymbolScheme()
@@ -118,3 +121,8 @@ async def test_replans_are_bounded_and_every_bp_replanning_is_unchanged() -> Non
     with pytest.raises(ValueError, match="replan"):
         await execute(cast(BranchingAgent, agent), CorridorModel(world), NO_CONTEXT,
                       agent.event(0.0), SCHEME.goal("G"), replan="sometimes")  # type: ignore
+
+
+async def test_plan_refuses_an_unknown_replan_mode_before_driving(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="--replan 'sometimes'"):
+        await plan(tmp_path / "absent.pt", sim="efsm", run=True, replan="sometimes")
