@@ -68,11 +68,17 @@ class LookupRollout:
         return len(self.rows)
 
     def step(self, decisions: IntArray) -> FloatArray:
+        # Rows of a batch of programs share few (history, decision) keys: each is looked up
+        # once, and the fed-back symbols are named in one vectorised call.
         t = self.table
         out = np.empty((len(self.rows), t.n_s + 1))
+        first: dict[Key, int] = {}
         for i, (hist, a) in enumerate(zip(self.rows, np.asarray(decisions), strict=True)):
-            out[i] = t.predict(hist, int(a))
-            self.rows[i] = (*hist, t.scheme.symbol(out[i, : t.n_s]))[-t.order:]
+            j = first.setdefault((hist, int(a)), i)
+            out[i] = t.predict(hist, int(a)) if j == i else out[j]
+        names = t.scheme.symbols(out[:, : t.n_s])
+        self.rows = [(*hist, str(s))[-t.order:] for hist, s in zip(self.rows, names,
+                                                                    strict=True)]
         return out
 
     def select(self, rows: IntArray) -> LookupRollout:
