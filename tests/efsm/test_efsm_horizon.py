@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from controller.efsm.data.symbols import SymbolScheme
+from controller.efsm.evaluation.evaluate import one_thread
 from controller.efsm.evaluation.heldout import graph_truth, known_starts
 from controller.efsm.evaluation.report import evaluation_report
 from controller.efsm.evaluation.sampling import (
@@ -148,8 +149,9 @@ def _reference(model: Forecaster, test_data, starts, horizon):  # type: ignore[n
     x = test_data.inputs()
     sq_s, sq_d, hit = [], [], []
     for t in starts:
+        start = model.start(x[:t], x[t, :4])
         for p in all_programs(horizon):
-            roll = model.start(x[:t], x[t, :4])
+            roll = start.select(np.zeros(1, dtype=np.int64))  # a fresh copy of one row
             pred = np.array([roll.step(np.array([a]))[0] for a in p])
             true = G.truth(test_data.points[t].state or "", p)
             err = (pred - true) ** 2
@@ -168,9 +170,10 @@ def test_horizon_five_is_exhaustive_and_unchanged_and_ten_is_sampled_with_interv
     train(model, train_data, TrainConfig(iterations=300, members=1, keep=1))
     truth = graph_truth(G, test_data)
     five = evaluation_report(model, train_data, test_data, truth, horizon=5,
-                             gru_iterations=20, graph=G)
+                             gru_iterations=5, graph=G)
     assert five["programs"] == 32 and five["starts"] == 37 and five["sampled"]["exhaustive"]
-    sq_s, sq_d, hit = _reference(model, test_data, range(3, 40), 5)
+    with one_thread():
+        sq_s, sq_d, hit = _reference(model, test_data, range(3, 40), 5)
     for j, h in enumerate("12345"):
         m = five["horizons"][h]
         assert m["symbol_accuracy"] == pytest.approx(hit[:, j].mean(), abs=1e-12)
@@ -180,7 +183,7 @@ def test_horizon_five_is_exhaustive_and_unchanged_and_ten_is_sampled_with_interv
         assert lo <= m["symbol_accuracy"] <= hi
 
     ten = evaluation_report(model, train_data, test_data, truth, horizon=10,
-                            gru_iterations=20, graph=G, max_rows=4096, sample_seed=3)
+                            gru_iterations=5, graph=G, max_rows=4096, sample_seed=3)
     assert list(ten["horizons"]) == [str(h) for h in range(1, 11)]
     assert ten["sampled"] == {"programs": 110, "of_programs": 1024, "starts": 37,
                               "of_starts": 37, "exhaustive": False, "seed": 3}

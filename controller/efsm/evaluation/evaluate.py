@@ -7,7 +7,8 @@ For every starting branching point t of a held-out sequence the forecaster reads
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +60,20 @@ class ProgramErrors:
         return out
 
 
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """Torch on one intra-op thread for the duration: closed-loop rollouts are many tiny ops
+    on batches of a few hundred rows, which a second thread does not speed up, and on this
+    shared 2-core machine waiting for it made each rollout 6–9 times slower (efsm arena,
+    287 programs × 10 steps: 33–47 ms on 2 threads, 5–6 ms on 1, load average 2)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def program_errors(model: Forecaster, data: EfsmDataset, truth: GroundTruth, horizon: int,
                    starts: Sequence[int], scheme: SymbolScheme,
                    programs: IntArray | None = None) -> ProgramErrors:
@@ -74,7 +89,8 @@ def program_errors(model: Forecaster, data: EfsmDataset, truth: GroundTruth, hor
         raise ValueError(f"programs of shape {programs.shape} are not of length {horizon}")
     sq_s, sq_d, hits = [], [], []
     for t in starts:
-        pred = rollout_programs(model, x[:t], x[t, : n_s + 1], programs)
+        with one_thread():
+            pred = rollout_programs(model, x[:t], x[t, : n_s + 1], programs)
         true = truth(t, programs)
         if true.shape != pred.shape:
             raise ValueError(f"ground truth at BP {t} has shape {true.shape}, not {pred.shape}")

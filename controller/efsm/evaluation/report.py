@@ -12,6 +12,7 @@ from controller.efsm.evaluation.evaluate import (
     GroundTruth,
     ProgramErrors,
     one_step_mse,
+    one_thread,
     program_errors,
     situatedness,
 )
@@ -81,8 +82,9 @@ def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
         extra["coverage"] = coverage_block(cov, errors)
         outcomes = outcome_counts(graph, [(train_data, located),
                                           (test_data, lambda p: p.state)])
-        extra["world"] = world_scores(model, graph, test_data, starts, horizon, scheme,
-                                      outcomes, programs).block()
+        with one_thread():
+            extra["world"] = world_scores(model, graph, test_data, starts, horizon, scheme,
+                                          outcomes, programs).block()
     return {
         "train_mse": main["train_mse"], "horizons": main["horizons"],
         "baselines": {"lookup": block(lookup), "gru": {**block(gru), "seconds": gru_fit.seconds},
