@@ -7,7 +7,8 @@ For every starting branching point t of a held-out sequence the forecaster reads
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,17 +60,37 @@ class ProgramErrors:
         return out
 
 
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """Torch on one intra-op thread for the duration: closed-loop rollouts are many tiny ops
+    on batches of a few hundred rows, which a second thread does not speed up, and on this
+    shared 2-core machine waiting for it made each rollout 6–9 times slower (efsm arena,
+    287 programs × 10 steps: 33–47 ms on 2 threads, 5–6 ms on 1, load average 2)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def program_errors(model: Forecaster, data: EfsmDataset, truth: GroundTruth, horizon: int,
-                   starts: Sequence[int], scheme: SymbolScheme) -> ProgramErrors:
-    """Closed-loop predictions of every program from every start, scored against `truth`."""
+                   starts: Sequence[int], scheme: SymbolScheme,
+                   programs: IntArray | None = None) -> ProgramErrors:
+    """Closed-loop predictions of `programs` (P, horizon) — default every program — from
+    every start, scored against `truth`."""
     if not starts:
         raise ValueError("no starting branching points to evaluate from")
     n_s = data.n_s
     x = data.inputs()
-    programs = all_programs(horizon)
+    if programs is None:
+        programs = all_programs(horizon)
+    elif programs.ndim != 2 or programs.shape[1] != horizon:
+        raise ValueError(f"programs of shape {programs.shape} are not of length {horizon}")
     sq_s, sq_d, hits = [], [], []
     for t in starts:
-        pred = rollout_programs(model, x[:t], x[t, : n_s + 1], programs)
+        with one_thread():
+            pred = rollout_programs(model, x[:t], x[t, : n_s + 1], programs)
         true = truth(t, programs)
         if true.shape != pred.shape:
             raise ValueError(f"ground truth at BP {t} has shape {true.shape}, not {pred.shape}")
@@ -81,9 +102,10 @@ def program_errors(model: Forecaster, data: EfsmDataset, truth: GroundTruth, hor
 
 
 def horizon_metrics(model: Forecaster, data: EfsmDataset, truth: GroundTruth, horizon: int,
-                    starts: Sequence[int], scheme: SymbolScheme) -> dict[str, dict[str, float]]:
+                    starts: Sequence[int], scheme: SymbolScheme,
+                    programs: IntArray | None = None) -> dict[str, dict[str, float]]:
     """Per horizon h = 1..k: mse, rmse, mse_s, mse_d and symbol_accuracy over starts × programs."""
-    return program_errors(model, data, truth, horizon, starts, scheme).metrics()
+    return program_errors(model, data, truth, horizon, starts, scheme, programs).metrics()
 
 
 def one_step_mse(model: ElmanNet | GruNet | LookupTable | Cscg, data: EfsmDataset,
