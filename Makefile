@@ -28,10 +28,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e '.[dev,sb3,sweep]'
 	@touch $@
 
-demo: $(STAMP) ## run the demo on the simulator; writes ./report/ (about 2.5 minutes)
+demo: $(STAMP) ## run the demo on the simulator; writes ./report/ (about 2 minutes)
 	$(BIN)/khepera demo
 
-test: $(STAMP) services ## run the test suite, slow end-to-end tests included (about 6 minutes)
+test: $(STAMP) services ## run the test suite, slow end-to-end tests included (about 12 minutes)
 	$(BIN)/pytest -rs
 
 lint: $(STAMP) ## ruff and mypy (strict)
