@@ -10,7 +10,7 @@ single steps (0.7), and at horizon 6 (too short for it) one double step as late 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -89,12 +89,18 @@ class CorridorModel:
         return GraphRollout(self.believed, [state])
 
 
-async def test_a_misprediction_triggers_one_replan_and_the_goal_is_still_reached() -> None:
+async def run_detour(**replanning: Any) -> tuple[Any, GraphAgent]:
+    """The corridor with the detour the model does not know, executed from C0."""
     world = corridor(detour=True)
     agent = GraphAgent(world)
     run = await execute(cast(BranchingAgent, agent), CorridorModel(world), NO_CONTEXT,
                         agent.event(0.0), SCHEME.goal("G"), horizon=16, budget=20,
-                        replan="misprediction", max_replans=3)
+                        **replanning)
+    return run, agent
+
+
+async def test_a_misprediction_triggers_one_replan_and_the_goal_is_still_reached() -> None:
+    run, agent = await run_detour(replan="misprediction", max_replans=3)
     assert run.program == [0] * 7  # the believed optimum
     # C0..C3 as predicted, then X (blue observed) where C4 (red observed) was predicted
     assert [e["mispredicted"] for e in run.executed[:4]] == [False, False, False, True]
@@ -108,19 +114,12 @@ async def test_a_misprediction_triggers_one_replan_and_the_goal_is_still_reached
 
 
 async def test_replans_are_bounded_and_every_bp_replanning_is_unchanged() -> None:
-    world = corridor(detour=True)
-    agent = GraphAgent(world)
-    run = await execute(cast(BranchingAgent, agent), CorridorModel(world), NO_CONTEXT,
-                        agent.event(0.0), SCHEME.goal("G"), horizon=16, budget=20,
-                        replan="misprediction", max_replans=0)
+    run, _ = await run_detour(replan="misprediction", max_replans=0)
     assert not run.goal_reached and run.reason == "replans" and len(run.executed) == 4
-    agent = GraphAgent(world)
-    every = await execute(cast(BranchingAgent, agent), CorridorModel(world), NO_CONTEXT,
-                          agent.event(0.0), SCHEME.goal("G"), horizon=16, budget=20)
+    every, _ = await run_detour()
     assert every.goal_reached and every.replans == len(every.executed) - 1 == 6
     with pytest.raises(ValueError, match="replan"):
-        await execute(cast(BranchingAgent, agent), CorridorModel(world), NO_CONTEXT,
-                      agent.event(0.0), SCHEME.goal("G"), replan="sometimes")  # type: ignore
+        await run_detour(replan="sometimes")
 
 
 async def test_plan_refuses_an_unknown_replan_mode_before_driving(tmp_path: Path) -> None:
