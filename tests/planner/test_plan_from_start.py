@@ -21,15 +21,15 @@ def test_from_start_refuses_a_robot_or_a_warmup(tmp_path: Path, extra: list[str]
 @pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_chapter_regime_model_plans_1_1_1_from_the_start(tmp_path: Path) -> None:
-    # Seed 1 for exploration and training, as bench/chapter.py's seed 1. On seed 0 the
-    # chapter regime's plain gradient descent stops at a training MSE of 0.056 and its model
-    # plans nothing (2 of seeds 0-2 plan 1-1-1 in each regime: bench/RESULTS.md, issue 14,
-    # "After the Approach fix").
+    # Seed 0, as bench/chapter.py's seed 0: plain gradient descent from its first
+    # initialisation stops at a training MSE of 0.056 and that network plans nothing; the
+    # chapter regime's restarts keep the lowest training MSE (0.0145) and plan 1-1-1
+    # (bench/RESULTS.md, issue 14, "Restarts").
     cli = CliRunner()
     data, model = tmp_path / "d.json", tmp_path / "m.pt"
-    for args in (["efsm", "explore", "--arena", "chapter", "--regime", "chapter", "--seed", "1",
+    for args in (["efsm", "explore", "--arena", "chapter", "--regime", "chapter", "--seed", "0",
                   "--out", str(data)],
-                 ["efsm", "train", "--data", str(data), "--regime", "chapter", "--seed", "1",
+                 ["efsm", "train", "--data", str(data), "--regime", "chapter", "--seed", "0",
                   "--out", str(model)]):
         result = cli.invoke(app, args)
         assert result.exit_code == 0, result.output

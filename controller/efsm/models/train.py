@@ -3,7 +3,8 @@
 Two regimes, one switch (`TrainConfig.regime`): the project's default (windows from a blank
 context, input noise, Adam, an ensemble with closed-loop selection; see `TrainConfig`) and
 the chapter's (`chapter_config`): plain batch gradient descent on the MSE of the whole
-unbroken sequence, read once from the blank context, 5,000 iterations, one network.
+unbroken sequence, read once from the blank context, 5,000 iterations, the lowest training
+MSE of a few initialisations.
 """
 
 from __future__ import annotations
@@ -49,6 +50,13 @@ CHAPTER_ITERATIONS = 5000
 #: From 1.0 up the loss jumps tenfold now and then and may not come back (initialisation 1);
 #: 0.5 descends smoothly and ends where the chapter's training error was (0.01–0.02).
 CHAPTER_LEARNING_RATE = 0.5
+#: initialisations trained side by side in the chapter regime; the one whose final MSE on the
+#: training sequence (the chapter's measure, nothing held out) is lowest becomes the model.
+#: The chapter reports training MSE "from 0.01 to 0.02"; plain descent from some
+#: initialisations stalls far above it: chapter arena, exploration seed 0 (101 → 90 BPs),
+#: initialisation 0 stops at 0.056 and plans nothing from the start, initialisations 1–5 end
+#: at 0.015–0.023 and all plan 1-1-1 (bench/RESULTS.md, issue 14).
+CHAPTER_RESTARTS = 3
 
 
 class SequenceModel(Protocol):
@@ -123,12 +131,14 @@ class TrainConfig:
             raise ValueError(f"bad member selection: {self}")
 
 
-def chapter_config(seed: int = 0, iterations: int = CHAPTER_ITERATIONS) -> TrainConfig:
-    """The chapter's regime: one network, plain batch gradient descent on the whole sequence
-    from the blank context, no input noise, no weight decay."""
+def chapter_config(seed: int = 0, iterations: int = CHAPTER_ITERATIONS,
+                   restarts: int = CHAPTER_RESTARTS) -> TrainConfig:
+    """The chapter's regime: plain batch gradient descent on the whole sequence from the blank
+    context, no input noise, no weight decay; `restarts` initialisations, one network kept
+    (the lowest training MSE, see `CHAPTER_RESTARTS`)."""
     return TrainConfig(iterations=iterations, regime="chapter",
                        learning_rate=CHAPTER_LEARNING_RATE, window=None, input_noise=0.0,
-                       seed=seed, members=1, keep=1)
+                       seed=seed, members=restarts, keep=1)
 
 
 @dataclass
@@ -175,7 +185,8 @@ def train(model: ElmanNet | GruNet, data: EfsmDataset, config: TrainConfig = Tra
           progress: bool = False) -> TrainResult:
     """Train `model` in place. An Elman network is member 0 of the ensemble (its own initial
     weights); the chosen member's weights are written back into it. The chapter regime
-    trains `model` alone by plain gradient descent."""
+    trains `model` and `config.members − 1` other initialisations by plain gradient descent
+    and keeps the lowest training MSE."""
     if config.regime == "chapter":
         if not isinstance(model, ElmanNet):
             raise ValueError("the chapter regime trains an Elman network (the chapter's RNN "
@@ -246,10 +257,17 @@ def _train_elman(model: ElmanNet, data: EfsmDataset, config: TrainConfig,
 def _train_chapter(model: ElmanNet, data: EfsmDataset, config: TrainConfig,
                    progress: bool) -> TrainResult:
     """w ← w − lr · ∇MSE over the whole sequence, `config.iterations` times (BPTT through all
-    of it; the gradients are `ensemble.loss_and_grads`' with one member and one window)."""
+    of it; the gradients are `ensemble.loss_and_grads`' with one window), for `config.members`
+    initialisations at once (member 0 is `model` itself, the others `member_seed`'s; each
+    descends alone); the lowest final MSE is written into `model`."""
     x_np, y_np = data.training_pairs()
-    x, y = x_np[None, :, None, :], y_np[:, None, :]  # (K=1, L=T, B=1, n) and (L, B, n)
-    stack = ElmanStack.from_nets([model])
+    seeds = [member_seed(config.seed, k) for k in range(config.members)]
+    nets = [model] + [ElmanNet(model.config, torch.Generator().manual_seed(s))
+                      for s in seeds[1:]]
+    stack = ElmanStack.from_nets(nets)
+    x = np.broadcast_to(x_np[None, :, None, :], (config.members, *x_np.shape[:1], 1,
+                                                  x_np.shape[1]))
+    y = y_np[:, None, :]  # (K, L=T, B=1, n) and (L, B, n)
     losses: list[float] = []
     t0 = time.perf_counter()
     with _bar(model.kind, progress) as bar:
@@ -259,13 +277,17 @@ def _train_chapter(model: ElmanNet, data: EfsmDataset, config: TrainConfig,
             for p, g in zip(stack.arrays(), grads, strict=True):
                 p -= config.learning_rate * g
             if it % 100 == 0:
-                losses.append(float(loss[0]))
+                losses.append(float(loss.min()))
                 bar.update(task, completed=it, mse=losses[-1])
         bar.update(task, completed=config.iterations)
-    stack.write_into(model, 0)
+    final, _ = loss_and_grads(stack, x, y)
+    chosen = int(np.argmin(final))
+    stack.write_into(model, chosen)
     return TrainResult(mse=one_step_mse(model, data), seconds=time.perf_counter() - t0,
-                       iterations=config.iterations, losses=losses, selected=0,
-                       member_seeds=[config.seed], survivors=[0], optimiser="gd")
+                       iterations=config.iterations, losses=losses, selected=chosen,
+                       member_seeds=seeds, closed_loop=[None] * config.members,
+                       unclear=[None] * config.members, survivors=list(range(config.members)),
+                       optimiser="gd")
 
 
 def _train_torch(model: GruNet, data: EfsmDataset, config: TrainConfig,
