@@ -243,12 +243,12 @@ def index_markdown(rows: list[Row], efsm: dict[str, Any], rl: dict[str, Any], ou
     if worse:
         chap = efsm.get("chapter", {})
         lines += ["", "Where ours is worse: " + ", ".join(f"`{r['id']}`" for r in worse) +
-                  ". In chapter mode the network is one initialisation trained by plain "
-                  "gradient descent on one unbroken run (one-step training MSE "
-                  f"{_num(chap.get('train_one_step_mse'))}): nothing selects a good "
-                  "initialisation or guards against the jumps of plain descent, and the long "
+                  ". In chapter mode the network is trained by plain gradient descent on "
+                  "one unbroken run (the lowest training MSE of three initialisations; "
+                  f"one-step training MSE {_num(chap.get('train_one_step_mse'))}): the long "
                   "context it learns on one run generalises badly (the chapter's 'dynamic "
-                  "overfitting'). In both modes the held-out world's true EFSM graph has "
+                  "overfitting'), and a lower training error does not make it generalise "
+                  "better. In both modes the held-out world's true EFSM graph has "
                   f"{chap.get('graph_states', '?')} states, more than "
                   f"{chap.get('preprocessing', {}).get('before', '?')} branching points of "
                   "exploration cover; bench/RESULTS.md (issue 14) has the runs per seed."]
