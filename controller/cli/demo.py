@@ -56,7 +56,7 @@ def summary_table(numbers: dict[str, Any]) -> Any:
     via = f"serial ×{explored['speed']:g}" if numbers["via_serial"] else "in process"
     table.add_row("exploration", f"{pre['before']} BPs ({pre['after']} after preprocessing), "
                   f"{explored['seconds']:g} s {via}")
-    table.add_row("training", f"MSE {numbers['train_mse']:.4f}, "
+    table.add_row("training", f"on-line, MSE {numbers['train_mse']:.4f}, "
                   f"{numbers['train_seconds']:.0f} s")
     table.add_row("symbol accuracy", "  ".join(
         f"h{h} {m['symbol_accuracy']:.2f}" for h, m in numbers["horizons"].items()))

@@ -1,6 +1,7 @@
 """The whole EFSM job of `khepera demo`, in simulation, written to a report folder.
 
-Explore the `efsm` arena with random decisions, train the network, evaluate it against the
+Explore the `efsm` arena, training the network on-line until its own prediction error says
+stop (the model is the on-line learner's at that moment), evaluate it against the
 simulator's ground truth (with baselines, situatedness, robustness), measure planning quality
 (network and lookup table, from many start BPs to every goal), plan to the goal from a held-out
 BP and execute it, drawing the path; then the reactive-learning report. With `serial_speed` the
@@ -44,7 +45,6 @@ SERIAL_SPEED = 8.0
 @dataclass(frozen=True)
 class DemoSize:
     bps: int | None  # exploration branching points; None: until the stopping rule says stop
-    iters: int  # training iterations
     test: int  # held-out branching points
     starts: int  # start BPs of the planning-quality measurement
     horizon: int
@@ -56,8 +56,8 @@ class DemoSize:
 #: the GRU baseline's training iterations (`evaluation.report.fit_baselines`)
 GRU_ITERATIONS = 2000
 
-FULL = DemoSize(bps=None, iters=5000, test=60, starts=20, horizon=5, rl_steps=5500, rl_seeds=3)
-QUICK = DemoSize(bps=30, iters=800, test=25, starts=5, horizon=4, rl_steps=1500, rl_seeds=1)
+FULL = DemoSize(bps=None, test=60, starts=20, horizon=5, rl_steps=5500, rl_seeds=3)
+QUICK = DemoSize(bps=30, test=25, starts=5, horizon=4, rl_steps=1500, rl_seeds=1)
 
 
 async def run_demo(out: Path, seed: int = 0, goal: str = "green-reached",
@@ -92,8 +92,7 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
         baselines_in_worker,
         explore_clean,
         explore_in_worker,
-        train_final,
-        train_in_worker,
+        rl_in_worker,
         worker,
     )
     from controller.files import write_text_atomic
@@ -103,35 +102,39 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
     out.mkdir(parents=True, exist_ok=True)
     stages = Stages()
     loop = asyncio.get_running_loop()
+    rl_text = f"reactive behaviour: RBF Q-learning in e2 ({size.rl_steps} exploration steps)"
     # Through the serial link the exploration keeps real-time deadlines: nothing beside it.
     with worker(parallel and serial_speed is None) as pool:
         on_stage(f"exploring {ARENA}: " + (f"{size.bps} branching points" if size.bps else
                  f"until the map's prediction error says stop (at most {size.max_bps} BPs)")
-                 + (", in a worker process" if pool else ""))
+                 + " with on-line training" + (", in a worker process" if pool else ""))
         if pool is None:
             explored = await explore_clean(out, seed, size.bps, size.max_bps, serial_speed)
-            on_stage(f"training ({size.iters} iterations)")
-            trained = train_final(out, explored.clean, seed, size.iters)
         else:
             exploring = loop.run_in_executor(pool, explore_in_worker, out, seed, size.bps,
                                              size.max_bps)
+            # queued behind the exploration: the worker's core, not this one, runs it
+            learning_rl = loop.run_in_executor(pool, rl_in_worker, out / "rl", "e2",
+                                               size.rl_steps, seed, size.rl_seeds)
         with stages.timed("test_runs"):
             on_stage("held-out run, true graph and robustness runs in the simulator")
             runs = await test_runs(lambda sd, noise: sim_truth(ARENA, sd, noise),
                                    f"sim:{ARENA}", seed + 1, size.horizon, size.test,
                                    progress=True)
-        on_stage(f"reactive behaviour: RBF Q-learning in e2 ({size.rl_steps} exploration "
-                 "steps)")
-        with stages.timed("rl"):
-            rl = await rl_report(out / "rl", "e2", size.rl_steps, seed,
-                                 eval_seeds=size.rl_seeds)
-        if pool is not None:
+        fitting = None
+        if pool is None:
+            on_stage(rl_text)
+            with stages.timed("rl"):
+                rl = await rl_report(out / "rl", "e2", size.rl_steps, seed,
+                                     eval_seeds=size.rl_seeds)
+        else:
             on_stage("waiting for the exploration")
             with stages.timed("waiting_for_exploration"):
                 explored = await exploring
-            on_stage(f"training ({size.iters} iterations) in the worker")
-            training = loop.run_in_executor(pool, train_in_worker, out, explored.clean, seed,
-                                            size.iters)
+            on_stage(rl_text + ", then the baselines, in the worker")
+            fitting = loop.run_in_executor(pool, baselines_in_worker, explored.clean,
+                                           GRU_ITERATIONS)
+        trained = explored.trained
         clean = explored.clean
         held, graph = runs.held, runs.graph
         scheme = SymbolScheme.from_meta(clean.meta)
@@ -149,13 +152,8 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
 
         on_stage("planning quality (lookup table, then network)")
         q_lookup = await quality_of("lookup", LookupTable(scheme, 2).fit(clean))
-        fitting = None
-        if pool is not None:
-            with stages.timed("waiting_for_training"):
-                trained = await training
-            fitting = loop.run_in_executor(pool, baselines_in_worker, clean, GRU_ITERATIONS)
         stages.add("exploration", explored.exploration["seconds"])
-        stages.add("training", trained.train_seconds)
+        stages.add("online_training", trained.train_seconds)
         model = trained.model
         quality = {"elman": await quality_of("elman", model), "lookup": q_lookup}
         files = [str(out / n) for n in ("dataset.json", "model.pt", "evaluation.json")]
@@ -178,6 +176,9 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
                         gru_iterations=GRU_ITERATIONS,
                         baselines=None if fitting is None else await fitting)
         write_text_atomic(out / "evaluation.json", json.dumps(ev.report, indent=1))
+        if pool is not None:
+            with stages.timed("waiting_for_rl"):
+                rl = await learning_rl
     files += [*rl["figures"], str(out / "rl" / "evaluation.json")]
     rl_numbers = {name: {k: v["mean"] for k, v in metrics.items()
                          if k in ("collisions_per_1000", "collisions_per_1000_world",

@@ -1,5 +1,10 @@
-"""The learning side of `khepera demo`: exploration with on-line training, preprocessing and the
-final training, and the baselines; each callable in a worker process.
+"""The learning side of `khepera demo`: exploration with on-line training and preprocessing,
+the model, the baselines and the RL stage; each callable in a worker process.
+
+The model is the on-line learner's when the stopping rule ended the exploration (its last
+round trains 1,500 iterations on every BP): training a fresh ensemble again on the same data
+was measured no better (bench/RESULTS.md, issue 13 round 3: 4003 worse, 4001 the same) and
+took a fifth of the demo's time.
 
 In simulation nothing the learning side does depends on the test side (held-out run, true
 graph, robustness runs, RL), nor the other way round until planning and scoring: the demo
@@ -29,41 +34,48 @@ if TYPE_CHECKING:
 
 
 @dataclass
-class Explored:
-    """The exploration as the rest of the demo needs it."""
-
-    clean: EfsmDataset  # the explored run after preprocessing: the training data
-    before: int  # BPs before preprocessing
-    exploration: dict[str, Any]
+class Trained:
+    model: ElmanNet | GruNet
+    train_mse: float  # one-step (teacher-forced) MSE on the preprocessed run
+    train_seconds: float
 
 
 @dataclass
-class Trained:
-    model: ElmanNet | GruNet
-    train_mse: float
-    train_seconds: float
+class Explored:
+    """The exploration as the rest of the demo needs it."""
+
+    clean: EfsmDataset  # the explored run after preprocessing: the baselines' training data
+    before: int  # BPs before preprocessing
+    exploration: dict[str, Any]
+    trained: Trained  # the on-line learner's model at the end (written to model.pt)
 
 
 async def explore_clean(out: Path, seed: int, bps: int | None, max_bps: int,
                         serial_speed: float | None) -> Explored:
-    """Explore (`explore_stage`) and drop re-observations; writes dataset.json and
-    dataset_clean.json into `out`."""
+    """Explore (`explore_stage`) and drop re-observations; writes dataset.json,
+    dataset_clean.json and the on-line model, model.pt, into `out`."""
     from controller.efsm.data.dataset import save_dataset
     from controller.efsm.data.preprocess import drop_reobservations
+    from controller.efsm.evaluation.evaluate import one_step_mse
+    from controller.efsm.models.modelfile import save_model
 
-    data, exploration = await explore_stage(out / "dataset.json", seed, bps, serial_speed,
-                                            max_bps)
+    data, exploration, model = await explore_stage(out / "dataset.json", seed, bps,
+                                                   serial_speed, max_bps)
     clean, pre = drop_reobservations(data)
     save_dataset(clean, out / "dataset_clean.json")
-    return Explored(clean, pre.before, exploration)
+    seconds = float(exploration["training_seconds"])
+    mse = one_step_mse(model, clean)
+    save_model(model, out / "model.pt", clean, {"train_mse": mse, "seconds": seconds,
+                                                "online": 1})
+    return Explored(clean, pre.before, exploration, Trained(model, mse, seconds))
 
 
 async def explore_stage(out: Path, seed: int, bps: int | None, serial_speed: float | None,
-                        max_bps: int = 400) -> tuple[EfsmDataset, dict[str, Any]]:
+                        max_bps: int = 400) -> tuple[EfsmDataset, dict[str, Any], ElmanNet]:
     """Exploration of the efsm arena with on-line training and the default policy, until the
     stopping rule says stop (`bps` None, at most `max_bps`) or `bps` BPs, in process or
-    (`serial_speed`) through the emulator (training then in a worker process); the dataset and
-    how well the control loop kept time."""
+    (`serial_speed`) through the emulator (training then in a worker process); the dataset,
+    how well the control loop kept time (and the on-line training's rounds), and the model."""
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.explore.online import (
         DEFAULT_POLICY,
@@ -97,19 +109,9 @@ async def explore_stage(out: Path, seed: int, bps: int | None, serial_speed: flo
     data = result.data
     return data, {"seconds": round(time.perf_counter() - t_explore, 1), **steps.as_dict(),
                   "speed": serial_speed, "policy": DEFAULT_POLICY,
-                  "stopped_by": data.meta.stopped_by, "branching_points": len(data)}
-
-
-def train_final(out: Path, clean: EfsmDataset, seed: int, iters: int, progress: bool = True
-                ) -> Trained:
-    """The Elman network trained on `clean` for `iters` iterations; writes model.pt."""
-    from controller.efsm.models.modelfile import save_model
-    from controller.efsm.models.train import TrainConfig, make_model, train
-
-    model = make_model("elman", clean.n_s, 8, seed)
-    fit = train(model, clean, TrainConfig(iterations=iters, seed=seed), progress=progress)
-    save_model(model, out / "model.pt", clean, {"train_mse": fit.mse, "seconds": fit.seconds})
-    return Trained(model, fit.mse, fit.seconds)
+                  "stopped_by": data.meta.stopped_by, "branching_points": len(data),
+                  "training_seconds": round(sum(r.seconds for r in result.rounds), 1),
+                  "training_rounds": len(result.rounds)}, result.model
 
 
 def explore_in_worker(out: Path, seed: int, bps: int | None, max_bps: int) -> Explored:
@@ -118,10 +120,12 @@ def explore_in_worker(out: Path, seed: int, bps: int | None, max_bps: int) -> Ex
         return asyncio.run(explore_clean(out, seed, bps, max_bps, None))
 
 
-def train_in_worker(out: Path, clean: EfsmDataset, seed: int, iters: int) -> Trained:
-    """`train_final`, silent (another process draws the progress bars)."""
+def rl_in_worker(folder: Path, arena: str, steps: int, seed: int, eval_seeds: int
+                 ) -> dict[str, Any]:
+    """The demo's RL stage (`experiments.rl.rl_report`) in a worker process."""
+    from controller.experiments.rl import rl_report
     with torch_threads(1):
-        return train_final(out, clean, seed, iters, progress=False)
+        return asyncio.run(rl_report(folder, arena, steps, seed, eval_seeds=eval_seeds))
 
 
 def baselines_in_worker(clean: EfsmDataset, gru_iterations: int) -> Baselines:
