@@ -8,8 +8,9 @@ most cumulative time and the most own time, and last one JSON line: the demo's o
 each piece ("stage_seconds"; pieces run at once overlap) and the total. The load average is
 printed first and last: on a shared machine the seconds scale with it.
 
-cProfile sees this process only: the demo's worker process (exploration, training, the
-baselines) is profiled with `--one-process`, which runs everything here, one piece after the
+cProfile sees this process only: the demo's worker process (exploration with its on-line
+training, RL, the baselines) is profiled with `--one-process`, which runs everything here, one
+piece after the
 other, as the demo did before it used two cores. `--no-profile` times the demo as `khepera
 demo` runs it (the profiler costs ~10 % here).
 """
