@@ -10,8 +10,7 @@ printed first and last: on a shared machine the seconds scale with it.
 
 cProfile sees this process only: the demo's worker process (exploration with its on-line
 training, RL, the baselines) is profiled with `--one-process`, which runs everything here, one
-piece after the
-other, as the demo did before it used two cores. `--no-profile` times the demo as `khepera
+piece after the other, as the demo did before it used two cores. `--no-profile` times the demo as `khepera
 demo` runs it (the profiler costs ~10 % here).
 """
 
