@@ -10,8 +10,8 @@ printed first and last: on a shared machine the seconds scale with it.
 
 cProfile sees this process only: the demo's worker process (exploration with its on-line
 training, RL, the baselines) is profiled with `--one-process`, which runs everything here, one
-piece after the other, as the demo did before it used two cores. `--no-profile` times the demo as `khepera
-demo` runs it (the profiler costs ~10 % here).
+piece after the other, as the demo did before it used two cores. `--no-profile` times the
+demo as `khepera demo` runs it (the profiler costs ~10 % here).
 """
 
 from __future__ import annotations
