@@ -20,7 +20,8 @@ from controller.cli.app import app, run_async
 from protocol.files import check_output_path
 
 REGIME_HELP = ("default: the project's methods; chapter: the chapter's (explore: random, 101 "
-               "BPs, refractory off; train: plain batch gradient descent, 5,000 iterations)")
+               "BPs, refractory off; train: plain batch gradient descent, 5,000 iterations, "
+               "the best of 3 initialisations by training MSE)")
 SPEED_HELP = ("with --port: robot seconds per wall second, to match `khepera sim --speed` "
               "(1 on hardware)")
 
@@ -110,7 +111,8 @@ def train_cmd(
     regime: Annotated[str, typer.Option(help=REGIME_HELP)] = "default",
 ) -> None:
     """Preprocess (drop re-observations) and train by batch gradient descent on the MSE.
-    --regime chapter: one Elman network, plain gradient descent on the whole sequence."""
+    --regime chapter: plain gradient descent on the whole sequence from three initialisations,
+    the lowest training MSE kept (--members is not used)."""
     from controller.experiments.chapter import check_regime
     from controller.experiments.efsm import train_run
 
