@@ -1,0 +1,74 @@
+"""Scaling benchmark (issue 15): generated arenas end to end, one JSON line per arena.
+
+Run: nice -n 10 .venv/bin/python bench/scale.py [--landmarks 3 5 10] [--colours 3] [--seed 1]
+[--max-bps 600 | --max-bps 600 600 400] [--goals 60] [--horizon 10] [--out DIR]
+[--jsonl FILE] [--figures DIR]; or `--from-jsonl FILE [--figures DIR]`: redraw only.
+
+Per arena (`controller.experiments.scale.scale_arena`): generate and validate, explore with the
+stopping rule (ceiling --max-bps, one value for all or one per arena), train (defaults),
+evaluate the Elman network and the lookup, GRU and CSCG baselines against the simulator's
+truth to --horizon, plan --goals cases (held-out start BPs × goal symbols) executed with
+re-planning. Arena, dataset and model files stay in --out; the figures go to --figures
+(default: --out).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import _bench
+
+from controller.experiments.scale import ScaleSize, run_scale, summary
+from controller.experiments.scale_figures import draw_scale, read_lines
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--landmarks", type=int, nargs="+", default=[3, 5, 10])
+    p.add_argument("--colours", type=int, default=3)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--max-bps", type=int, nargs="+", default=[600])
+    p.add_argument("--goals", type=int, default=60)
+    p.add_argument("--horizon", type=int, default=10)
+    p.add_argument("--out", type=Path, default=Path("/tmp/scale"))
+    p.add_argument("--jsonl", type=Path, help="also append every line to this file")
+    p.add_argument("--figures", type=Path, help="folder of the figures (default: --out)")
+    p.add_argument("--from-jsonl", type=Path, help="only redraw the figures from this file")
+    a = p.parse_args()
+    figures = a.figures or a.out
+    if a.from_jsonl is not None:
+        for path in draw_scale(read_lines(a.from_jsonl), figures):
+            print(path)
+        return
+    if len(a.max_bps) not in (1, len(a.landmarks)):
+        p.error(f"--max-bps: give one value or one per arena ({len(a.landmarks)})")
+    ceilings = a.max_bps * len(a.landmarks) if len(a.max_bps) == 1 else a.max_bps
+    print(json.dumps({"machine": _bench.machine(), "load": os.getloadavg()}), flush=True)
+    size = ScaleSize(horizon=a.horizon, goals=a.goals)
+    arenas = [(n, a.colours, m) for n, m in zip(a.landmarks, ceilings, strict=True)]
+    lines = []
+    for line in run_scale(arenas, a.seed, a.out, size,
+                          on_stage=lambda text: print(text, file=sys.stderr, flush=True)):
+        line["load"] = os.getloadavg()
+        lines.append(line)
+        text = json.dumps(line)
+        print(text, flush=True)
+        if a.jsonl is not None:
+            a.jsonl.parent.mkdir(parents=True, exist_ok=True)
+            with a.jsonl.open("a") as f:
+                f.write(text + "\n")
+    last = json.dumps(summary(lines))
+    print(last, flush=True)
+    if a.jsonl is not None:
+        with a.jsonl.open("a") as f:
+            f.write(last + "\n")
+    for path in draw_scale(lines, figures):
+        print(path, file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,205 @@
+"""The scaling pipeline of `bench/scale.py` (issue 15): one generated arena end to end.
+
+Generate a validated arena of N landmarks in K colours, explore it with the stopping rule,
+train the Elman network, evaluate it and the baselines (lookup table, GRU, CSCG) against the
+simulator's truth to the horizon, and measure planning quality from start BPs of the held-out
+run to every goal symbol, executed in the simulator with re-planning. Each stage is the
+existing function (`arenas.generate_validated`, `efsm.explore_run`, `efsm.train_run`,
+`heldout.test_runs` + `scored`, `quality.planning_quality`); this module only chains them,
+times them and condenses their reports into one JSON-able line per arena.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+#: the issue's bars for N = 10, K = 3: Elman symbol accuracy ≥ 0.90 at h1–h5 and ≥ 0.80 at
+#: h10 (first bar), ≥ 0.95 at every horizon (aim); planning ≥ 95 % success, median executed /
+#: optimal distance ≤ 1.05
+BAR_H1_H5, BAR_H10, AIM, BAR_SUCCESS, BAR_RATIO = 0.90, 0.80, 0.95, 0.95, 1.05
+MODELS = ("elman", "lookup", "gru", "cscg")
+
+
+@dataclass(frozen=True)
+class ScaleSize:
+    """The budgets of one arena's pipeline; the defaults are the issue's full size."""
+
+    max_bps: int = 600  # the stopping rule's ceiling
+    bps: int | None = None  # a fixed exploration budget instead of the rule (tests)
+    iterations: int = 5000  # Elman training (`train_run`'s default)
+    members: int = 8
+    gru_iterations: int = 2000  # the GRU baseline (`fit_baselines`' default)
+    test_bps: int = 60  # the held-out run
+    horizon: int = 10  # evaluation
+    goals: int = 60  # planning cases asked for: starts × goal symbols
+    plan_horizon: int = 5  # `planning_quality`'s defaults
+    plan_budget: int = 8
+    warmup: int = 3
+
+
+def goal_symbols(graph: Any) -> list[str]:
+    """The symbols a plan can aim at: every "reached" output of the true graph (as the demo)."""
+    return sorted({graph.symbol(s) for s in graph.outputs
+                   if not graph.symbol(s).endswith("o") and graph.symbol(s) != "E"})
+
+
+def accuracy(horizons: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Symbol accuracy and its 95 % bootstrap interval over starts, per horizon."""
+    return {h: {"mean": float(m["symbol_accuracy"]), "lo": float(m["symbol_accuracy_95"][0]),
+                "hi": float(m["symbol_accuracy_95"][1])} for h, m in horizons.items()}
+
+
+def goals_met(acc: dict[str, dict[str, float]], planning: dict[str, Any]) -> dict[str, bool]:
+    """The issue's bars against the Elman network's accuracy and the planning numbers (the
+    horizon-10 bars only when the evaluation reached horizon 10)."""
+    means = {int(h): v["mean"] for h, v in acc.items()}
+    met = {"elman_h1_h5_ge_0.90": all(means[h] >= BAR_H1_H5 for h in range(1, 6) if h in means),
+           "elman_all_ge_0.95": all(v >= AIM for v in means.values())}
+    if 10 in means:
+        met["elman_h10_ge_0.80"] = means[10] >= BAR_H10
+    ratio = planning["median_ratio"]
+    met["planning_success_ge_0.95"] = planning["success_rate"] >= BAR_SUCCESS
+    met["median_ratio_le_1.05"] = ratio is not None and ratio <= BAR_RATIO
+    return met
+
+
+class Clock:
+    """Wall seconds per stage, in the order run."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.seconds[name] = round(now - self._t, 1)
+        self._t = now
+
+
+async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
+                      size: ScaleSize = ScaleSize(),
+                      on_stage: Callable[[str], None] = lambda text: None) -> dict[str, Any]:
+    """The whole pipeline on the arena of `landmarks` objects in `colours` colours from `seed`;
+    arena, dataset and model files go into `out`. Returns the arena's JSON line."""
+    from controller.efsm.evaluation.heldout import scored, test_runs
+    from controller.efsm.evaluation.quality import planning_quality
+    from controller.efsm.evaluation.report import fit_baselines
+    from controller.efsm.models.modelfile import load_model
+    from controller.experiments.arenas import generate_validated, write_arena
+    from controller.experiments.efsm import explore_run, sim_truth, train_run
+    from controller.files import write_text_atomic
+    from sim_backend.arena import load_arena
+
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"n{landmarks}-k{colours}-s{seed}"
+    clock = Clock()
+    t0 = time.perf_counter()
+    on_stage(f"{stem}: generating and validating the arena")
+    spec, check, tried = await generate_validated(landmarks, colours, seed=seed)
+    arena_path = out / f"arena-{stem}.json"
+    write_arena(spec, arena_path)
+    arena = load_arena(arena_path)  # the file as written: what a rerun would load
+    clock.lap("generate")
+
+    on_stage(f"{stem}: exploring ({check.states} true states; "
+             + (f"{size.bps} BPs)" if size.bps else f"stopping rule, at most {size.max_bps})"))
+    data_path = out / f"dataset-{stem}.json"
+    data = await explore_run(data_path, size.bps, seed, arena=str(arena_path),
+                             max_branching_points=size.max_bps)
+    clock.lap("explore")
+
+    on_stage(f"{stem}: training ({len(data)} BPs, {size.iterations} iterations)")
+    model_path = out / f"model-{stem}.pt"
+    trained = train_run(data_path, model_path, size.iterations, seed=seed,
+                        members=size.members)
+    model, train_data, _ = load_model(model_path)
+    clock.lap("train")
+
+    # The held-out run's seed differs from the exploration's (as in the demo): the same world
+    # noise with other decisions would not be held out.
+    on_stage(f"{stem}: held-out run, true graph and robustness runs")
+    runs = await test_runs(lambda sd, noise: sim_truth(arena, sd, noise), f"sim:{arena_path}",
+                           seed + 1, size.horizon, size.test_bps, warmup=size.warmup)
+    clock.lap("test_runs")
+    on_stage(f"{stem}: baselines (lookup, GRU {size.gru_iterations} iterations, CSCG)")
+    baselines = fit_baselines(train_data, gru_iterations=size.gru_iterations)
+    clock.lap("baselines")
+    on_stage(f"{stem}: scoring to horizon {size.horizon}")
+    ev = scored(model, train_data, runs, size.horizon, size.warmup, baselines=baselines)
+    clock.lap("evaluate")
+
+    goals = goal_symbols(runs.graph)
+    n_starts = max(1, math.ceil(size.goals / max(1, len(goals))))
+    starts = list(range(size.warmup, min(len(runs.held.data), size.warmup + n_starts)))
+    on_stage(f"{stem}: planning {len(starts)} starts × {len(goals)} goals")
+    try:
+        quality = await planning_quality(runs.held.truth, model, runs.held.data,
+                                         runs.held.saved, starts, goals, size.plan_horizon,
+                                         size.plan_budget)
+    finally:
+        await runs.held.truth.agent.__aexit__(None, None, None)
+    clock.lap("planning")
+
+    report = ev.report
+    write_text_atomic(out / f"evaluation-{stem}.json", json.dumps(report, indent=1))
+    write_text_atomic(out / f"planning-{stem}.json", json.dumps(quality, indent=1))
+    world = report.get("world", {})
+    acc = {"elman": accuracy(report["horizons"])}
+    acc |= {name: accuracy(report["baselines"][name]["horizons"]) for name in MODELS[1:]}
+    planning = {"starts": len(starts), "goals": goals, "cases": quality["cases"],
+                "success_rate": quality["success_rate"],
+                "median_ratio": quality["median_ratio"],
+                "mean_mispredictions": quality["mean_mispredictions"],
+                "horizon": size.plan_horizon, "budget": size.plan_budget}
+    return {
+        "N": landmarks, "K": colours, "seed": seed, "arena": str(arena_path),
+        "layout_seed": tried[-1]["layout_seed"],
+        "true_graph": {"states": check.states, "arcs": check.transitions,
+                       "complete": check.complete},
+        "test_graph_states": report["test"]["graph_states"],
+        "bps": len(data), "stopped_by": data.meta.stopped_by,
+        "stopped_by_rule": data.meta.stopped_by == "rule", "max_bps": size.max_bps,
+        "train_mse": trained.fit.mse, "horizon": size.horizon, "sampled": report["sampled"],
+        "accuracy": acc, "ceiling": world.get("ceiling"),
+        "stochastic_pairs": len(world.get("stochastic_pairs", [])), "planning": planning,
+        "goals_met": goals_met(acc["elman"], planning),
+        "seconds": {**clock.seconds, "total": round(time.perf_counter() - t0, 1)},
+        "size": asdict(size),
+    }
+
+
+def run_scale(arenas: Sequence[tuple[int, int, int]], seed: int, out: Path,
+              size: ScaleSize = ScaleSize(),
+              on_stage: Callable[[str], None] = lambda text: None
+              ) -> Iterator[dict[str, Any]]:
+    """`scale_arena` for each (landmarks, colours, max_bps) of `arenas` in turn, on one torch
+    thread (the other core belongs to someone else; a second thread only waits for it)."""
+    from dataclasses import replace
+
+    from controller.experiments.demo_learn import torch_threads
+    for landmarks, colours, max_bps in arenas:
+        with torch_threads(1):
+            yield asyncio.run(scale_arena(landmarks, colours, seed, out,
+                                          replace(size, max_bps=max_bps), on_stage))
+
+
+def summary(lines: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The last line: per arena the headline numbers, and the total seconds."""
+    def row(line: dict[str, Any]) -> dict[str, Any]:
+        el = line["accuracy"]["elman"]
+        last = str(line["horizon"])
+        return {"N": line["N"], "K": line["K"], "bps": line["bps"],
+                "stopped_by_rule": line["stopped_by_rule"],
+                "elman_h1": el["1"]["mean"], f"elman_h{last}": el[last]["mean"],
+                "planning_success": line["planning"]["success_rate"],
+                "median_ratio": line["planning"]["median_ratio"],
+                "goals_met": line["goals_met"], "seconds": line["seconds"]["total"]}
+    return {"summary": [row(line) for line in lines],
+            "seconds": round(sum(line["seconds"]["total"] for line in lines), 1)}
