@@ -1,11 +1,12 @@
 """Scaling benchmark (issue 15): generated arenas end to end, one JSON line per arena.
 
 Run: nice -n 10 .venv/bin/python bench/scale.py [--landmarks 3 5 10] [--colours 3] [--seed 1]
-[--max-bps 600 | --max-bps 600 600 400] [--goals 60] [--horizon 10] [--out DIR]
+[--max-bps 600 | --max-bps 600 600 400] [--bps B] [--goals 60] [--horizon 10] [--out DIR]
 [--jsonl FILE] [--figures DIR]; or `--from-jsonl FILE [--figures DIR]`: redraw only.
 
 Per arena (`controller.experiments.scale.scale_arena`): generate and validate, explore with the
-stopping rule (ceiling --max-bps, one value for all or one per arena), train (defaults),
+stopping rule (ceiling --max-bps, one value for all or one per arena; --bps: a fixed
+budget instead), train (defaults),
 evaluate the Elman network and the lookup, GRU and CSCG baselines against the simulator's
 truth to --horizon, plan --goals cases (held-out start BPs × goal symbols) executed with
 re-planning. Arena, dataset and model files stay in --out; the figures go to --figures
@@ -32,6 +33,8 @@ def main() -> None:
     p.add_argument("--colours", type=int, default=3)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--max-bps", type=int, nargs="+", default=[600])
+    p.add_argument("--bps", type=int,
+                   help="a fixed exploration budget instead of the stopping rule")
     p.add_argument("--goals", type=int, default=60)
     p.add_argument("--horizon", type=int, default=10)
     p.add_argument("--out", type=Path, default=Path("/tmp/scale"))
@@ -48,7 +51,7 @@ def main() -> None:
         p.error(f"--max-bps: give one value or one per arena ({len(a.landmarks)})")
     ceilings = a.max_bps * len(a.landmarks) if len(a.max_bps) == 1 else a.max_bps
     print(json.dumps({"machine": _bench.machine(), "load": os.getloadavg()}), flush=True)
-    size = ScaleSize(horizon=a.horizon, goals=a.goals)
+    size = ScaleSize(horizon=a.horizon, goals=a.goals, bps=a.bps)
     arenas = [(n, a.colours, m) for n, m in zip(a.landmarks, ceilings, strict=True)]
     lines = []
     for line in run_scale(arenas, a.seed, a.out, size,

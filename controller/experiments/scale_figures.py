@@ -33,28 +33,32 @@ def draw_scale(lines: Sequence[dict[str, Any]], folder: Path) -> list[Path]:
     fig, axes = plt.subplots(1, max(1, len(lines)), figsize=(4.2 * max(1, len(lines)), 3.8),
                              sharey=True, squeeze=False)
     for ax, line in zip(axes[0], lines, strict=False):
-        for name in MODELS:
+        for i, name in enumerate(MODELS):
             acc = line["accuracy"][name]
             hs = sorted(int(h) for h in acc)
             mean = [acc[str(h)]["mean"] for h in hs]
-            ax.plot(hs, mean, marker="o", ms=3, label=name)
+            ax.plot(hs, mean, color=f"C{i}", marker="o", ms=3, label=name)
             ax.fill_between(hs, [acc[str(h)]["lo"] for h in hs],
-                            [acc[str(h)]["hi"] for h in hs], alpha=0.15)
-        ax.set_title(f"N = {line['N']}, K = {line['K']} ({line['true_graph']['states']} states,"
-                     f" {line['bps']} BPs)", fontsize=9)
+                            [acc[str(h)]["hi"] for h in hs], color=f"C{i}", alpha=0.15)
+        if line.get("ceiling"):  # the best a predictor that knows the state can do
+            hs = sorted(int(h) for h in line["ceiling"])
+            ax.plot(hs, [line["ceiling"][str(h)] for h in hs], "k:", label="ceiling")
+        ax.set_title(f"N = {line['N']}, K = {line['K']}: {line['true_graph']['states']} states "
+                     f"from the start, {line['test_graph_states']} held out; {line['bps']} BPs",
+                     fontsize=8)
         ax.set_xlabel("horizon (decisions)")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("symbol accuracy (95 % bootstrap band)")
-    axes[0][0].legend(fontsize=8)
+    axes[0][-1].legend(fontsize=8)
     written.append(_save(fig, folder / "scale_horizon.png", save_figure_atomic, plt))
 
     fig, ax = plt.subplots(figsize=(5.5, 4))
     ns = [line["N"] for line in lines]
-    for name in MODELS:
+    for i, name in enumerate(MODELS):
         for h, style in (("5", "-"), ("10", "--")):
             ys = [line["accuracy"][name].get(h, {}).get("mean") for line in lines]
             if any(y is not None for y in ys):
-                ax.plot(ns, ys, style, marker="o", label=f"{name} h{h}")
+                ax.plot(ns, ys, style, color=f"C{i}", marker="o", label=f"{name} h{h}")
     ax.set_xlabel("landmarks N")
     ax.set_ylabel("symbol accuracy")
     ax.set_xticks(ns)
