@@ -88,9 +88,11 @@ async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
                       on_stage: Callable[[str], None] = lambda text: None) -> dict[str, Any]:
     """The whole pipeline on the arena of `landmarks` objects in `colours` colours from `seed`;
     arena, dataset and model files go into `out`. Returns the arena's JSON line."""
+    from controller.efsm.data.dataset import load_dataset
     from controller.efsm.evaluation.heldout import scored, test_runs
     from controller.efsm.evaluation.quality import planning_quality
     from controller.efsm.evaluation.report import fit_baselines
+    from controller.efsm.explore.agent import BranchingTimeout
     from controller.efsm.models.modelfile import load_model
     from controller.experiments.arenas import generate_validated, write_arena
     from controller.experiments.efsm import explore_run, sim_truth, train_run
@@ -111,8 +113,16 @@ async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
     on_stage(f"{stem}: exploring ({check.states} true states; "
              + (f"{size.bps} BPs)" if size.bps else f"stopping rule, at most {size.max_bps})"))
     data_path = out / f"dataset-{stem}.json"
-    data = await explore_run(data_path, size.bps, seed, arena=str(arena_path),
-                             max_branching_points=size.max_bps)
+    stuck = None
+    try:
+        data = await explore_run(data_path, size.bps, seed, arena=str(arena_path),
+                                 max_branching_points=size.max_bps)
+    except BranchingTimeout as exc:
+        # The robot got stuck (a generated arena's check walks each decision once, not for
+        # hundreds of BPs): carry on with the BPs it saved, and say so in the line.
+        stuck = str(exc)
+        data = load_dataset(data_path)
+        on_stage(f"{stem}: stuck after {len(data)} BPs ({exc}); going on with them")
     clock.lap("explore")
 
     on_stage(f"{stem}: training ({len(data)} BPs, {size.iterations} iterations)")
@@ -164,8 +174,9 @@ async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
         "true_graph": {"states": check.states, "arcs": check.transitions,
                        "complete": check.complete},
         "test_graph_states": report["test"]["graph_states"],
-        "bps": len(data), "stopped_by": data.meta.stopped_by,
-        "stopped_by_rule": data.meta.stopped_by == "rule", "max_bps": size.max_bps,
+        "bps": len(data), "stopped_by": "stuck" if stuck else data.meta.stopped_by,
+        "stopped_by_rule": stuck is None and data.meta.stopped_by == "rule",
+        "stuck": stuck, "max_bps": size.max_bps,
         "train_mse": trained.fit.mse, "horizon": size.horizon, "sampled": report["sampled"],
         "accuracy": acc, "ceiling": world.get("ceiling"),
         "stochastic_pairs": len(world.get("stochastic_pairs", [])), "planning": planning,

@@ -70,7 +70,7 @@ def draw_scale(lines: Sequence[dict[str, Any]], folder: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(5.5, 4))
     ax.plot(ns, [line["bps"] for line in lines], marker="o", label="BPs explored")
     for line in lines:
-        ax.annotate("rule" if line["stopped_by_rule"] else "ceiling",
+        ax.annotate(line["stopped_by"],
                     (line["N"], line["bps"]), textcoords="offset points", xytext=(4, 4),
                     fontsize=8)
     ax.plot(ns, [line["max_bps"] for line in lines], ":", color="grey", label="ceiling")
