@@ -1,8 +1,8 @@
 """Scaling benchmark (issue 15): generated arenas end to end, one JSON line per arena.
 
 Run: nice -n 10 .venv/bin/python bench/scale.py [--landmarks 3 5 10] [--colours 3] [--seed 1]
-[--max-bps 600 | --max-bps 600 600 400] [--bps B] [--goals 60] [--horizon 10] [--out DIR]
-[--jsonl FILE] [--figures DIR]; or `--from-jsonl FILE [--figures DIR]`: redraw only.
+[--max-bps 600 | --max-bps 600 600 400] [--bps B] [--hidden 8] [--goals 60] [--horizon 10]
+[--out DIR] [--jsonl FILE] [--figures DIR]; or `--from-jsonl FILE [--figures DIR]`: redraw only.
 
 Per arena (`controller.experiments.scale.scale_arena`): generate and validate, explore with the
 stopping rule (ceiling --max-bps, one value for all or one per arena; --bps: a fixed
@@ -35,6 +35,7 @@ def main() -> None:
     p.add_argument("--max-bps", type=int, nargs="+", default=[600])
     p.add_argument("--bps", type=int,
                    help="a fixed exploration budget instead of the stopping rule")
+    p.add_argument("--hidden", type=int, default=8, help="Elman hidden units")
     p.add_argument("--goals", type=int, default=60)
     p.add_argument("--horizon", type=int, default=10)
     p.add_argument("--out", type=Path, default=Path("/tmp/scale"))
@@ -51,7 +52,7 @@ def main() -> None:
         p.error(f"--max-bps: give one value or one per arena ({len(a.landmarks)})")
     ceilings = a.max_bps * len(a.landmarks) if len(a.max_bps) == 1 else a.max_bps
     print(json.dumps({"machine": _bench.machine(), "load": os.getloadavg()}), flush=True)
-    size = ScaleSize(horizon=a.horizon, goals=a.goals, bps=a.bps)
+    size = ScaleSize(horizon=a.horizon, goals=a.goals, bps=a.bps, hidden=a.hidden)
     arenas = [(n, a.colours, m) for n, m in zip(a.landmarks, ceilings, strict=True)]
     lines = []
     for line in run_scale(arenas, a.seed, a.out, size,

@@ -35,6 +35,7 @@ class ScaleSize:
     bps: int | None = None  # a fixed exploration budget instead of the rule (tests)
     iterations: int = 5000  # Elman training (`train_run`'s default)
     members: int = 8
+    hidden: int = 8  # Elman hidden units (`train_run`'s default)
     gru_iterations: int = 2000  # the GRU baseline (`fit_baselines`' default)
     test_bps: int = 60  # the held-out run
     horizon: int = 10  # evaluation
@@ -127,7 +128,7 @@ async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
 
     on_stage(f"{stem}: training ({len(data)} BPs, {size.iterations} iterations)")
     model_path = out / f"model-{stem}.pt"
-    trained = train_run(data_path, model_path, size.iterations, seed=seed,
+    trained = train_run(data_path, model_path, size.iterations, size.hidden, seed=seed,
                         members=size.members)
     model, train_data, _ = load_model(model_path)
     clock.lap("train")
