@@ -5,7 +5,8 @@ noise, or hidden units). The numbers are recomputed here from the runs themselve
 (`SWEEP/runs/*.json`, the records that belong to the grid, seeds and fixed settings of
 `SWEEP/results.json`), so that folders whose runs were copied between sweeps read the same.
 Per cell: mean over the seeds finished and 95 % Student-t interval of symbol accuracy at h1 and
-at the last horizon, MSE at h1 and the BPs explored; "failed" is seeds asked minus seeds
+at the last horizon, MSE at h1 on the held-out run and the final training MSE (the gap between
+them is what overfitting would widen) and the BPs explored; "failed" is seeds asked minus seeds
 finished (a run that ended in an expected error such as BranchingTimeout leaves no record; a
 sweep still running shows its missing runs there too).
 
@@ -26,8 +27,6 @@ from typing import Any
 import _bench  # noqa: F401  (first: takes bench/ off sys.path)
 
 from controller.rl.stats import mean_ci95
-
-COLUMNS = ("symbol_accuracy_h1", "symbol_accuracy_last", "mse_h1", "branching_points")
 
 
 class Sweep:
@@ -78,8 +77,8 @@ def markdown(sweep: Sweep) -> str:
     last = f"h{sweep.fixed.get('horizon', 'last')}"
     keys = list(sweep.grid)
     lines = [f"| {' | '.join(keys)} | seeds finished | failed | accuracy h1 | accuracy {last} "
-             "| MSE h1 | BPs explored | s / run |",
-             "|" + "---|" * (len(keys) + 7)]
+             "| MSE h1 | train MSE | BPs explored | s / run |",
+             "|" + "---|" * (len(keys) + 8)]
     for cell in sweep.cells:
         done = sorted(sweep.runs[_key(cell)])
         secs = sweep.seconds(cell)
@@ -89,6 +88,7 @@ def markdown(sweep: Sweep) -> str:
             + " | ".join([interval(sweep.summary(cell, "symbol_accuracy_h1")),
                           interval(sweep.summary(cell, "symbol_accuracy_last")),
                           interval(sweep.summary(cell, "mse_h1"), 4),
+                          interval(sweep.summary(cell, "train_mse"), 5),
                           interval(sweep.summary(cell, "branching_points"), 1),
                           "—" if secs is None else f"{secs:.0f}"]) + " |")
     return "\n".join(lines)

@@ -19,7 +19,7 @@ def _run(runs: Path, name: str, cell: dict[str, Any], seed: int, h1: float, h5: 
     record = {"format": "khepera-sweep-run", "version": 1, "kind": "efsm",
               "params": {**fixed, **cell}, "cell": cell, "seed": seed, "seconds": 100.0,
               "metrics": {"symbol_accuracy_h1": h1, "symbol_accuracy_last": h5,
-                          "mse_h1": mse, "branching_points": bps}}
+                          "mse_h1": mse, "train_mse": mse / 10, "branching_points": bps}}
     (runs / f"{name}.json").write_text(json.dumps(record))
 
 
@@ -57,8 +57,10 @@ def test_table_has_hand_computed_means_and_intervals(tmp_path: Path) -> None:
     # 0.5, 0.6, 0.7: mean 0.6, s = 0.1, half-width t(0.975, 2) · s / √3 = 4.303 · 0.1 / 1.732
     assert rows[("50", "4.0")][:4] == ["0,1,2", "0", "0.600 [0.352, 0.848]",
                                        "0.300 [0.052, 0.548]"]
-    # mse 0.01, 0.02, 0.03: half-width 4.303 · 0.01 / √3 = 0.0248; BPs 50, 51, 52
-    assert rows[("50", "4.0")][4:6] == ["0.0200 [-0.0048, 0.0448]", "51.0 [48.5, 53.5]"]
+    # mse 0.01, 0.02, 0.03: half-width 4.303 · 0.01 / √3 = 0.0248 (a tenth of it for the
+    # training MSE); BPs 50, 51, 52
+    assert rows[("50", "4.0")][4:7] == ["0.0200 [-0.0048, 0.0448]", "0.00200 [-0.00048, 0.00448]",
+                                        "51.0 [48.5, 53.5]"]
     # 0.8, 0.9: mean 0.85, s = 0.0707, half-width 12.706 · 0.0707 / √2 = 0.635
     assert rows[("100", "4.0")][:4] == ["0,1", "1", "0.850 [0.215, 1.485]",
                                         "0.600 [-0.671, 1.871]"]
