@@ -6,9 +6,9 @@ noise, or hidden units). The numbers are recomputed here from the runs themselve
 `SWEEP/results.json`), so that folders whose runs were copied between sweeps read the same.
 Per cell: mean over the seeds finished and 95 % Student-t interval of symbol accuracy at h1 and
 at the last horizon, MSE at h1 on the held-out run and the final training MSE (the gap between
-them is what overfitting would widen) and the BPs explored; "failed" is seeds asked minus seeds
-finished (a run that ended in an expected error such as BranchingTimeout leaves no record; a
-sweep still running shows its missing runs there too).
+them is what overfitting would widen) and the BPs explored; "missing" is seeds asked minus seeds
+finished: a run that ended in an expected error (e.g. BranchingTimeout) leaves no record, nor
+does one not run yet (interrupted); the sweep's `error:` lines tell the two apart.
 
 With --figure: one row per sweep, columns accuracy h1 and accuracy at the last horizon against
 the sweep's first grid key (log2 axis), one line per value of its second key, shaded interval.
@@ -76,7 +76,7 @@ def interval(s: dict[str, Any] | None, digits: int = 3) -> str:
 def markdown(sweep: Sweep) -> str:
     last = f"h{sweep.fixed.get('horizon', 'last')}"
     keys = list(sweep.grid)
-    lines = [f"| {' | '.join(keys)} | seeds finished | failed | accuracy h1 | accuracy {last} "
+    lines = [f"| {' | '.join(keys)} | seeds finished | missing | accuracy h1 | accuracy {last} "
              "| MSE h1 | train MSE | BPs explored | s / run |",
              "|" + "---|" * (len(keys) + 8)]
     for cell in sweep.cells:

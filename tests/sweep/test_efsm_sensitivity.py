@@ -1,6 +1,6 @@
 """bench/efsm_sensitivity.py on a hand-made sweep folder: the means and 95 % t-intervals it
 prints are the ones worked out by hand, runs of other settings or seeds are left out, and a
-cell with no finished run counts its seeds as failed. No Ray: the folder is written here."""
+cell with no finished run counts its seeds as missing. No Ray: the folder is written here."""
 
 from __future__ import annotations
 
