@@ -3,7 +3,8 @@
 Each SWEEP folder is the OUT of one `khepera sweep efsm --grid ...` run (e.g. BPs × camera
 noise, or hidden units). The numbers are recomputed here from the runs themselves
 (`SWEEP/runs/*.json`, the records that belong to the grid, seeds and fixed settings of
-`SWEEP/results.json`), so that folders whose runs were copied between sweeps read the same.
+`SWEEP/results.json`, placed in a cell by their settings), so that a run copied from another
+sweep with the same settings counts, as it does for the sweep's own rerun.
 Per cell: mean over the seeds finished and 95 % Student-t interval of symbol accuracy at h1 and
 at the last horizon, MSE at h1 on the held-out run and the final training MSE (the gap between
 them is what overfitting would widen) and the BPs explored; "missing" is seeds asked minus seeds
@@ -44,9 +45,12 @@ class Sweep:
         self.runs: dict[str, dict[int, dict[str, Any]]] = {_key(c): {} for c in self.cells}
         for path in sorted((folder / "runs").glob("*.json")):
             record = json.loads(path.read_text())
-            cell, params = record.get("cell"), record.get("params", {})
-            belongs = (record.get("kind") == "efsm" and isinstance(cell, dict)
-                       and _key(cell) in self.runs and record.get("seed") in self.seeds
+            params = record.get("params", {})
+            # the cell from the run's settings, not its "cell": a run copied from a sweep over
+            # other keys (the same settings, so the same run) names that sweep's keys
+            cell = {k: params[k] for k in self.grid if k in params}
+            belongs = (record.get("kind") == "efsm" and _key(cell) in self.runs
+                       and record.get("seed") in self.seeds
                        and all(params.get(k) == v for k, v in self.fixed.items()))
             if belongs:
                 self.runs[_key(cell)][int(record["seed"])] = record

@@ -1,5 +1,6 @@
 """bench/efsm_sensitivity.py on a hand-made sweep folder: the means and 95 % t-intervals it
-prints are the ones worked out by hand, runs of other settings or seeds are left out, and a
+prints are the ones worked out by hand, runs of other settings or seeds are left out, a run
+copied from another sweep counts by its settings, and a
 cell with no finished run counts its seeds as missing. No Ray: the folder is written here."""
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ def _sweep(folder: Path) -> None:
         _run(runs, f"a{seed}", a, seed, h1, h5, 0.01 * (seed + 1), 50 + seed)
     _run(runs, "b0", b, 0, 0.8, 0.5, 0.002, 100)
     _run(runs, "b1", b, 1, 0.9, 0.7, 0.004, 102)  # seed 2 of this cell failed
-    _run(runs, "d0", d, 0, 0.75, 0.6, 0.003, 101)
+    # copied from a sweep over other keys: its "cell" names them, its settings are this cell's
+    _run(runs, "d0", {"hidden": 8}, 0, 0.75, 0.6, 0.003, 101, {**FIXED, **d})
     # neither belongs: another hidden size, and a seed outside the sweep's
     _run(runs, "other", a, 0, 0.0, 0.0, 9.0, 1, {**FIXED, "hidden": 16})
     _run(runs, "seed9", a, 9, 0.0, 0.0, 9.0, 1)
