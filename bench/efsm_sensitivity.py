@@ -98,6 +98,20 @@ def markdown(sweep: Sweep) -> str:
     return "\n".join(lines)
 
 
+def per_seed(sweep: Sweep) -> str:
+    """Every finished run: accuracy h1 / last horizon and MSE h1, one cell per line."""
+    lines = [f"| {' | '.join(sweep.grid)} | seed: accuracy h1 / h{sweep.fixed.get('horizon')}, "
+             "MSE h1 |", "|" + "---|" * (len(sweep.grid) + 1)]
+    for cell in sweep.cells:
+        runs = sweep.runs[_key(cell)]
+        text = "; ".join(
+            f"{seed}: {m['symbol_accuracy_h1']:.3f} / {m['symbol_accuracy_last']:.3f}, "
+            f"{m['mse_h1']:.4f}" for seed, m in ((s, runs[s]["metrics"]) for s in sorted(runs)))
+        lines.append("| " + " | ".join(json.dumps(cell[k]) for k in sweep.grid)
+                     + f" | {text or '—'} |")
+    return "\n".join(lines)
+
+
 def draw(sweeps: list[Sweep], path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -141,6 +155,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("sweeps", type=Path, nargs="+")
     ap.add_argument("--figure", type=Path)
+    ap.add_argument("--per-seed", action="store_true", help="also every run's numbers")
     args = ap.parse_args()
     sweeps = [Sweep(folder) for folder in args.sweeps]
     for sweep in sweeps:
@@ -150,6 +165,8 @@ def main() -> None:
         print(f"\n{sweep.name}: grid {', '.join(sweep.grid)}; seeds "
               f"{','.join(map(str, sweep.seeds))}; fixed {json.dumps(fixed)}\n")
         print(markdown(sweep))
+        if args.per_seed:
+            print("\n" + per_seed(sweep))
     if args.figure is not None:
         draw(sweeps, args.figure)
         print(f"\nwrote {args.figure}")

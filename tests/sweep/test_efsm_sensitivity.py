@@ -51,11 +51,12 @@ def test_table_has_hand_computed_means_and_intervals(tmp_path: Path) -> None:
     folder = tmp_path / "bp_noise"
     _sweep(folder)
     figure = tmp_path / "fig.png"
-    out = subprocess.run([sys.executable, str(SCRIPT), str(folder), "--figure", str(figure)],
+    out = subprocess.run([sys.executable, str(SCRIPT), str(folder), "--figure", str(figure),
+                          "--per-seed"],
                          capture_output=True, text=True, check=True).stdout
     rows = {tuple(cols[1:3]): cols[3:] for line in out.splitlines()
             if line.startswith("| ") and (cols := [c.strip() for c in line.split("|")])
-            and cols[1].isdigit()}
+            and cols[1].isdigit() and len(cols) > 8}  # the summary table, not --per-seed
     # 0.5, 0.6, 0.7: mean 0.6, s = 0.1, half-width t(0.975, 2) · s / √3 = 4.303 · 0.1 / 1.732
     assert rows[("50", "4.0")][:4] == ["0,1,2", "0", "0.600 [0.352, 0.848]",
                                        "0.300 [0.052, 0.548]"]
@@ -69,4 +70,5 @@ def test_table_has_hand_computed_means_and_intervals(tmp_path: Path) -> None:
     assert rows[("50", "8.0")][:3] == ["—", "3", "—"]
     assert rows[("100", "8.0")][:3] == ["0", "2", "0.750 [0.750, 0.750]"]
     assert "accuracy h5" in out
+    assert "| 100 | 4.0 | 0: 0.800 / 0.500, 0.0020; 1: 0.900 / 0.700, 0.0040 |" in out
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
