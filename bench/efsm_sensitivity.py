@@ -124,7 +124,7 @@ def draw(sweeps: list[Sweep], path: Path) -> None:
         line_key = rest[0] if rest else None
         groups = sweep.grid[line_key] if line_key else [None]
         for ax, metric in zip(row, metrics, strict=True):
-            for value in groups:
+            for n, value in enumerate(groups):
                 cells = [c for c in sweep.cells if line_key is None or c[line_key] == value]
                 pts = [(float(c[x_key]), s) for c in cells
                        if (s := sweep.summary(c, metric)) is not None]
@@ -132,7 +132,9 @@ def draw(sweeps: list[Sweep], path: Path) -> None:
                     continue
                 xs = [x for x, _ in pts]
                 label = f"{line_key} = {value}" if line_key else "mean, 95 % t-interval"
-                ax.plot(xs, [s["mean"] for _, s in pts], marker="o", label=label)
+                # equal lines (σ 4 and 8 can be) stay visible: each its own dash and marker
+                ax.plot(xs, [s["mean"] for _, s in pts], marker="os^Dv"[n % 5],
+                        linestyle=("-", "--", ":", "-.")[n % 4], label=label)
                 ax.fill_between(xs, [s["ci95"][0] for _, s in pts],
                                 [s["ci95"][1] for _, s in pts], alpha=0.15)
             ax.set_xscale("log", base=2)
@@ -142,7 +144,7 @@ def draw(sweeps: list[Sweep], path: Path) -> None:
             horizon = "h1" if metric.endswith("h1") else f"h{sweep.fixed.get('horizon')}"
             ax.set_ylabel(f"symbol accuracy {horizon}")
             ax.set_ylim(top=1.0)
-            ax.set_title(f"{sweep.name}: {horizon}, {len(sweep.seeds)} seeds", fontsize=9)
+            ax.set_title(f"{sweep.name}: {horizon}, mean over seeds", fontsize=9)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7)
     fig.tight_layout()
