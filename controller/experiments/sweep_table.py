@@ -29,7 +29,7 @@ def cell_rows(spec: Spec, records: list[dict[str, Any]]) -> list[dict[str, Any]]
     defined, and a cell with no finished run has every mean None."""
     by_cell: dict[str, list[dict[str, Any]]] = {}
     for r in records:
-        by_cell.setdefault(_key(r["cell"]), []).append(r)
+        by_cell.setdefault(_key(_cell_of(spec, r)), []).append(r)
     names: list[str] = []
     for r in records:
         names += [m for m in r["metrics"] if m not in names]
@@ -46,6 +46,15 @@ def cell_rows(spec: Spec, records: list[dict[str, Any]]) -> list[dict[str, Any]]
                      "seconds": sum(float(r.get("seconds", 0.0)) for r in runs),
                      "metrics": metrics})
     return rows
+
+
+def _cell_of(spec: Spec, record: dict[str, Any]) -> dict[str, Any]:
+    """The record's cell from its settings, as a rerun finds it (`run_key`): a run finished by
+    a sweep over other keys names that sweep's keys in its "cell"."""
+    params = record.get("params")
+    if params is None:
+        return dict(record["cell"])
+    return {k: params[k] for k in spec.grid if k in params}
 
 
 def _key(cell: dict[str, Any]) -> str:

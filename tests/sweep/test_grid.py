@@ -89,6 +89,17 @@ def test_table_means_and_t_intervals_on_known_numbers(tmp_path: Path) -> None:
     assert (tmp_path / "sweep_score.png").stat().st_size > 0
 
 
+def test_a_run_from_a_sweep_over_other_keys_counts_in_the_cell_of_its_settings(
+        tmp_path: Path) -> None:
+    # resuming finds runs by their settings, so the table must place them the same way
+    spec = make_spec("efsm", ["hidden=4,8"], "0")
+    copied = {"cell": {"branching_points": 100}, "seed": 0, "seconds": 1.0,
+              "params": {**spec.params({"hidden": 8})}, "metrics": {"score": 0.5}}
+    first, second = write_table(tmp_path, spec, [copied])["cells"]
+    assert (first["runs"], second["runs"]) == (0, 1)
+    assert second["metrics"]["score"]["mean"] == 0.5
+
+
 def test_heat_map_puts_each_cell_at_its_values(tmp_path: Path) -> None:
     spec = make_spec("rl", ["epsilon=0.1,0.2,0.3", "p1=1,1.5"], "0")
     records = [_record(c, 0, 10 * c["epsilon"] + 100 * c["p1"]) for c in spec.cells()
