@@ -84,7 +84,7 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
     """`run_demo` without the clock and the summary file."""
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.evaluation.heldout import scored, test_runs
-    from controller.efsm.evaluation.quality import planning_quality
+    from controller.efsm.evaluation.quality import goal_symbols, planning_quality
     from controller.efsm.figures import draw_graph, draw_tree
     from controller.efsm.models.lookup import LookupTable
     from controller.experiments.demo_learn import (
@@ -138,8 +138,7 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
         clean = explored.clean
         held, graph = runs.held, runs.graph
         scheme = SymbolScheme.from_meta(clean.meta)
-        goals = sorted({graph.symbol(s) for s in graph.outputs
-                        if not graph.symbol(s).endswith("o") and graph.symbol(s) != "E"})
+        goals = goal_symbols(graph)
         starts = list(range(3, min(len(held.data), 3 + size.starts)))
 
         async def quality_of(name: str, m: Forecaster) -> dict[str, Any]:

@@ -45,12 +45,6 @@ class ScaleSize:
     warmup: int = 3
 
 
-def goal_symbols(graph: Any) -> list[str]:
-    """The symbols a plan can aim at: every "reached" output of the true graph (as the demo)."""
-    return sorted({graph.symbol(s) for s in graph.outputs
-                   if not graph.symbol(s).endswith("o") and graph.symbol(s) != "E"})
-
-
 def accuracy(horizons: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
     """Symbol accuracy and its 95 % bootstrap interval over starts, per horizon."""
     return {h: {"mean": float(m["symbol_accuracy"]), "lo": float(m["symbol_accuracy_95"][0]),
@@ -91,7 +85,7 @@ async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
     arena, dataset and model files go into `out`. Returns the arena's JSON line."""
     from controller.efsm.data.dataset import load_dataset
     from controller.efsm.evaluation.heldout import scored, test_runs
-    from controller.efsm.evaluation.quality import planning_quality
+    from controller.efsm.evaluation.quality import goal_symbols, planning_quality
     from controller.efsm.evaluation.report import fit_baselines
     from controller.efsm.explore.agent import BranchingTimeout
     from controller.efsm.models.modelfile import load_model

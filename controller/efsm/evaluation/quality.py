@@ -19,6 +19,12 @@ from controller.efsm.truth.graph import EfsmGraph
 from controller.efsm.truth.sim import Saved, SimGroundTruth
 
 
+def goal_symbols(graph: EfsmGraph) -> list[str]:
+    """The symbols a plan can aim at: every "reached" output of the true graph."""
+    return sorted({graph.symbol(s) for s in graph.outputs
+                   if not graph.symbol(s).endswith("o") and graph.symbol(s) != "E"})
+
+
 def optimal(graph: EfsmGraph, state: str, symbol: str) -> float | None:
     found = graph.shortest(state, lambda s: graph.symbol(s) == symbol)
     return None if found is None else found[0]
