@@ -4,7 +4,7 @@ the model, the baselines and the RL stage; each callable in a worker process.
 The model is the on-line learner's when the stopping rule ended the exploration (its last
 round trains 1,500 iterations on every BP): training a fresh ensemble again on the same data
 was measured no better (bench/RESULTS.md, issue 13 round 3: 4003 worse, 4001 the same) and
-took a fifth of the demo's time.
+cost the worker 17–20 s (beside this process's planning, so it hardly delayed the demo).
 
 In simulation nothing the learning side does depends on the test side (held-out run, true
 graph, robustness runs, RL), nor the other way round until planning and scoring: the demo

@@ -265,8 +265,7 @@ def _train_chapter(model: ElmanNet, data: EfsmDataset, config: TrainConfig,
     nets = [model] + [ElmanNet(model.config, torch.Generator().manual_seed(s))
                       for s in seeds[1:]]
     stack = ElmanStack.from_nets(nets)
-    x = np.broadcast_to(x_np[None, :, None, :], (config.members, *x_np.shape[:1], 1,
-                                                  x_np.shape[1]))
+    x = np.broadcast_to(x_np[None, :, None, :], (config.members, len(x_np), 1, x_np.shape[1]))
     y = y_np[:, None, :]  # (K, L=T, B=1, n) and (L, B, n)
     losses: list[float] = []
     t0 = time.perf_counter()
