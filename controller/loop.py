@@ -106,6 +106,10 @@ class StepRecord:
     phase: str
     missed: int  # missed deadlines so far
     failed: int = 0  # failed (skipped) steps so far
+    #: on the loop's clock, from the start of sensing to the wheel command's acknowledgement:
+    #: a bound on how late the world felt the command (0 in lock-step simulation; over a link
+    #: at `ScaledClock(S)`, S times the link's wall-clock round trips)
+    latency_s: float = 0.0
 
 
 @dataclass
@@ -277,6 +281,7 @@ class ControlLoop:
             return
 
     async def _one_step(self, summary: LoopSummary, odometry: Odometry, t0: float) -> None:
+        sensed_at = self.clock.now()
         if self.camera is not None:
             # (getattr: a duck-typed driver without the flag is one that may wait)
             if getattr(self.robot, "in_process", False) and \
@@ -307,7 +312,8 @@ class ControlLoop:
         summary.steps += 1
         summary.distance_mm = odometry.distance_mm
         record = StepRecord(obs, command, behaviour.name, behaviour.phase,
-                            summary.missed_deadlines, summary.failed_steps)
+                            summary.missed_deadlines, summary.failed_steps,
+                            self._commanded_at - sensed_at)
         for observer in self.observers:
             observer.on_step(record)
 

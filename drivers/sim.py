@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import functools
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -83,6 +84,10 @@ class SimState:
 class SimRobot(Robot):
     """A `Robot` on an in-process world. `seed` drives the firmware's own noise (A/D).
 
+    `command_delay_s`: simulated seconds the world runs on with the old wheel speeds before a
+    new speed command takes effect — the sensing-to-actuation latency of a robot behind a link
+    (0: the command acts at the instant of the sensing that chose it).
+
     Keeps the `drivers.base.Robot` contract; it never times out or disconnects, and answers
     even when not open (a test may read a closed robot's state).
     """
@@ -90,7 +95,11 @@ class SimRobot(Robot):
     in_process = True
 
     def __init__(self, world: World, *, seed: int = 0,
-                 forms: ErrorForms = DEFAULT_ERROR_FORMS) -> None:
+                 forms: ErrorForms = DEFAULT_ERROR_FORMS, command_delay_s: float = 0.0) -> None:
+        if not (math.isfinite(command_delay_s) and command_delay_s >= 0):
+            raise RobotArgumentError(
+                f"command delay must be a non-negative number of seconds, got {command_delay_s}")
+        self.command_delay_s = command_delay_s
         self.world = world
         self.model = world.model
         self.firmware = Firmware(world, forms=forms, rng=firmware_rng(seed))
@@ -124,7 +133,10 @@ class SimRobot(Robot):
         return values[0], values[1]
 
     async def set_speed(self, left: int, right: int) -> None:
-        self._call("D", *check_speeds(self, left, right))
+        speeds = check_speeds(self, left, right)
+        if self.command_delay_s:
+            self.firmware.advance(self.command_delay_s)
+        self._call("D", *speeds)
 
     async def read_proximity(self) -> tuple[int, ...]:
         return self._call("N").ints()

@@ -242,14 +242,16 @@ class PoseTrail:
 
 class StepCount:
     """A step observer of how well the control loop kept time: steps, missed deadlines, frames
-    seen twice."""
+    seen twice, and the sensing-to-command latency on the loop's clock."""
 
     def __init__(self) -> None:
         self.steps = self.missed = self.repeated_frames = 0
+        self.latencies: list[float] = []
         self._frame: object = None
 
     def on_step(self, record: StepRecord) -> None:
         self.steps += 1
+        self.latencies.append(record.latency_s)
         # A camera that keeps up hands each frame to at most two consecutive steps.
         if record.obs.frame is not None and record.obs.frame is self._frame:
             self.repeated_frames += 1
@@ -258,9 +260,15 @@ class StepCount:
     def on_end(self, summary: LoopSummary) -> None:
         self.missed += summary.missed_deadlines
 
-    def as_dict(self) -> dict[str, int]:
+    def as_dict(self) -> dict[str, Any]:
+        import numpy as np
+
+        ms = np.percentile(self.latencies, [50, 90, 99]) * 1000 if self.latencies else None
         return {"control_steps": self.steps, "missed_deadlines": self.missed,
-                "repeated_frames": self.repeated_frames}
+                "repeated_frames": self.repeated_frames,
+                "latency_ms": None if ms is None else
+                {"p50": round(float(ms[0]), 2), "p90": round(float(ms[1]), 2),
+                 "p99": round(float(ms[2]), 2)}}
 
 
 def serial_agent(emu: EmulatorProcess, speed: float) -> BranchingAgent:

@@ -91,9 +91,12 @@ async def explore_stage(out: Path, seed: int, bps: int | None, serial_speed: flo
 
     t_explore = time.perf_counter()
     steps = StepCount()
+    labeller = None
     with contextlib.ExitStack() as stack:
         if serial_speed is None:
-            agent, source = sim_truth(ARENA, seed).agent, f"sim:{ARENA}"
+            # The true states and poses let the evaluation say what the run covered.
+            truth = sim_truth(ARENA, seed)
+            agent, source, labeller = truth.agent, f"sim:{ARENA}", truth.label
         else:
             emu = stack.enter_context(serial_emulator(seed, serial_speed))
             agent, source = serial_agent(emu, serial_speed), "serial"
@@ -104,7 +107,7 @@ async def explore_stage(out: Path, seed: int, bps: int | None, serial_speed: flo
                 agent, make_policy(DEFAULT_POLICY, seed, SymbolScheme.from_meta(meta)), meta,
                 rule_for(bps, max_bps),
                 Learner(OnlineConfig(seed=seed), background=serial_speed is not None),
-                out=out)
+                out=out, labeller=labeller)
         agent.observers = []
     data = result.data
     return data, {"seconds": round(time.perf_counter() - t_explore, 1), **steps.as_dict(),

@@ -61,11 +61,11 @@ def landmarks(arena: Arena) -> list[tuple[int, str]]:
     return found
 
 
-def sim_truth(arena: str | Arena, seed: int, camera_noise: float | None = None
-              ) -> SimGroundTruth:
+def sim_truth(arena: str | Arena, seed: int, camera_noise: float | None = None,
+              command_delay_s: float = 0.0) -> SimGroundTruth:
     """The simulated robot and camera of the EFSM agent in `arena`, with the simulator's ground
-    truth (true pose, landmarks). Refuses an arena whose landmarks have fewer than two colours
-    (the agent could never get past its first object)."""
+    truth (true pose, landmarks); `command_delay_s` as `SimRobot`'s. Refuses an arena whose
+    landmarks have fewer than two colours (the agent could never get past its first object)."""
     from controller.efsm.explore.agent import BranchingAgent
     from controller.efsm.truth.sim import Landmark, SimGroundTruth
     from drivers.sim import SimCamera, SimRobot
@@ -86,7 +86,7 @@ def sim_truth(arena: str | Arena, seed: int, camera_noise: float | None = None
         model = world.model.model_copy(update={"camera": world.model.camera.model_copy(
             update={"noise_sigma": camera_noise})})
         world = World(spec, model=model, seed=seed)
-    robot = SimRobot(world, seed=seed)
+    robot = SimRobot(world, seed=seed, command_delay_s=command_delay_s)
     marks = [Landmark(o.id, COLOURS[int(np.argmax(o.colour))], o.x, o.y) for o in spec.objects]
     return SimGroundTruth(BranchingAgent(robot, SimCamera(world)), robot,
                           lambda: world.pose, marks)
@@ -237,11 +237,12 @@ async def evaluate_run(model_path: Path, arena: str | None = None, graph: str = 
                        seed: int = 1, branching_points: int = 60, horizon: int = 5,
                        noise_s: float = 0.03, miss: float = 0.0,
                        progress: bool = False, max_rows: int | None = None,
-                       sample_seed: int = 0) -> dict[str, Any]:
+                       sample_seed: int = 0, command_delay_s: float = 0.0) -> dict[str, Any]:
     """Closed-loop multi-step evaluation of all 2^horizon programs on a held-out run of `seed`:
     in the simulated `arena` against the simulator's ground truth, else against the synthetic
     `graph` ("chapter"); beyond `max_rows` (start, program) rows, programs drawn from
-    `sample_seed` (`controller.efsm.evaluation.sampling`)."""
+    `sample_seed` (`controller.efsm.evaluation.sampling`). `command_delay_s`: the simulated
+    robot's (`SimRobot`), for a model explored behind a link of that latency."""
     from controller.efsm.evaluation.heldout import graph_truth, sim_evaluation
     from controller.efsm.evaluation.report import evaluation_report
     from controller.efsm.evaluation.sampling import DEFAULT_MAX_ROWS
@@ -253,7 +254,7 @@ async def evaluate_run(model_path: Path, arena: str | None = None, graph: str = 
     model, train_data, info = load_model(model_path)
     if arena is not None:
         ev = await sim_evaluation(model, train_data,
-                                  lambda sd, noise: sim_truth(arena, sd, noise),
+                                  lambda sd, noise: sim_truth(arena, sd, noise, command_delay_s),
                                   f"sim:{arena}", seed, horizon, branching_points,
                                   progress=progress, max_rows=max_rows or DEFAULT_MAX_ROWS,
                                   sample_seed=sample_seed)

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from controller.loop import ControlLoop
+from controller.loop import ControlLoop, StepRecord
 from drivers.sim import SimCamera, SimRobot
 from sim_backend.arena import load_arena
 from sim_backend.world import World
@@ -60,3 +60,24 @@ async def test_a_camera_without_the_flag_is_gathered(monkeypatch: pytest.MonkeyP
     control = ControlLoop(robot, Scripted(robot.model), camera=camera)  # type: ignore[arg-type]
     summary = await control.run(steps=3)
     assert summary.steps == 3 and camera.grabs == 3 and gathered == [2, 2, 2]
+
+
+class _Latencies:
+    def __init__(self) -> None:
+        self.seen: list[float] = []
+
+    def on_step(self, record: StepRecord) -> None:
+        self.seen.append(record.latency_s)
+
+    def on_end(self, summary: object) -> None: ...
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.02])
+async def test_each_step_reports_its_sensing_to_command_latency(delay: float) -> None:
+    robot = SimRobot(World(load_arena("efsm"), seed=2), seed=2, command_delay_s=delay)
+    latencies = _Latencies()
+    loop = ControlLoop(robot, Scripted(robot.model), camera=SimCamera(robot.world),
+                       observers=[latencies])
+    summary = await loop.run(steps=6)
+    assert summary.steps == 6 and summary.missed_deadlines == 0
+    assert latencies.seen == pytest.approx([delay] * 6)

@@ -31,6 +31,12 @@ def test_quick_demo_writes_the_report(tmp_path: Path) -> None:
     assert {"program", "predicted", "executed", "goal_reached", "distance",
             "optimal_distance"} <= set(plan)
     assert summary["planning"]["lookup"]["cases"] > 0
+    # the exploration carries the simulator's true states, so the report says what it covered
+    points = json.loads((out / "dataset.json").read_text())["points"]
+    assert all(p["state"] is not None and p["pose"] is not None for p in points)
+    coverage = json.loads((out / "evaluation.json").read_text())["coverage"]
+    assert 0 < coverage["pairs_seen"] <= coverage["pairs_total"]
+    assert coverage["covered_fraction"] > 0
     # the reactive-learning part: figures of issue 5 and the three policies compared
     for name in ("path_e2.png", "q_c.png", "q_a.png", "q_joint.png", "gaussians.png",
                  "evaluation.json"):

@@ -118,3 +118,28 @@ async def test_a_remembered_command_is_still_validated_by_type() -> None:
             with pytest.raises(RobotError, match="outside"):
                 bot._call("D", 128, 0)
         assert bot.firmware.state.speed_target == (1.0, 1.0)
+
+
+async def test_command_delay_keeps_the_old_speeds_for_that_long() -> None:
+    delay = 0.03
+    late = SimRobot(World(load_arena("default"), seed=1), seed=1, command_delay_s=delay)
+    now = robot(1)
+    async with late, now:
+        await now.set_speed(20, 20)
+        t0 = late.clock.now()
+        await late.set_speed(20, 20)
+        # the command took effect `delay` later, after the world ran on at the old speed (0)
+        assert late.clock.now() - t0 == pytest.approx(delay)
+        assert late.world.pose == now.world.pose
+        await late.clock.sleep_until(t0 + 0.5)
+        await now.clock.sleep_until(t0 + 0.5 - delay)
+        # the same 0.47 s of driving (4.8 mm short of the undelayed robot's 0.5 s), up to
+        # the motors' noise
+        assert late.world.pose[:2] == pytest.approx(now.world.pose[:2], abs=1.0)
+        assert late.world.pose[2] == pytest.approx(now.world.pose[2], abs=0.01)
+
+
+@pytest.mark.parametrize("delay", [-0.01, float("nan"), float("inf")])
+def test_command_delay_must_be_a_finite_non_negative_time(delay: float) -> None:
+    with pytest.raises(RobotError, match="command delay"):
+        SimRobot(World(load_arena("default"), seed=1), command_delay_s=delay)
