@@ -56,6 +56,14 @@ def summary_table(numbers: dict[str, Any]) -> Any:
     via = f"serial ×{explored['speed']:g}" if numbers["via_serial"] else "in process"
     table.add_row("exploration", f"{pre['before']} BPs ({pre['after']} after preprocessing), "
                   f"{explored['seconds']:g} s {via}")
+    latency = explored.get("latency_ms")
+    if numbers["via_serial"] and latency:
+        table.add_row("link latency", f"p50 {latency['p50']:.1f}, p90 {latency['p90']:.1f} ms "
+                      "(robot time, sensing to command)")
+    coverage = numbers.get("coverage")
+    if coverage:
+        table.add_row("coverage", f"{coverage['pairs_seen']} of {coverage['pairs_total']} "
+                      f"(state, decision) pairs, {coverage['covered_fraction']:.2f} covered")
     table.add_row("training", f"on-line, MSE {numbers['train_mse']:.4f}, "
                   f"{numbers['train_seconds']:.0f} s")
     table.add_row("symbol accuracy", "  ".join(

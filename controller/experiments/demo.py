@@ -35,11 +35,13 @@ if TYPE_CHECKING:
     from controller.loop import LoopSummary, StepRecord
 
 ARENA = "efsm"
-#: Simulated seconds per wall second of `--via-serial`, chosen by measurement (bench/RESULTS.md):
-#: at 8 the first 20 BPs of seed 0 match the in-process run symbol for symbol (|Δd| ≤ 0.01) with
-#: 6 of 8,726 deadlines missed; at 16 the sequence diverges by BP 8 and frames lag 6 periods.
-#: Full size at 8: 101 BPs in ~300 s, the whole demo in ~415 s (the in-process one ~165 s).
-SERIAL_SPEED = 8.0
+#: Simulated seconds per wall second of `--via-serial`, chosen by measurement (bench/RESULTS.md,
+#: "Via serial: the gap is the link's latency"): the emulator multiplies the link's wall-clock
+#: latency by the speed, and beyond ~10 ms of robot time between sensing and acting the robot
+#: explores a less predictable world (`bench/latency.py`). At 4 the latency is 6.4 ms at the
+#: median (p99 11) with one missed deadline in 137,000; at 8 it was 18.6 ms (p99 69) and the
+#: map came out 0.06-0.10 worse at h5. A full demo at 4 takes about half an hour.
+SERIAL_SPEED = 4.0
 
 
 @dataclass(frozen=True)
@@ -189,6 +191,10 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
             "horizons": rep["horizons"],
             "baselines": {k: v["horizons"] for k, v in rep["baselines"].items()},
             "situatedness": rep["situatedness"]["resituated_after"],
+            # null through the link: the emulator's world is not in this process to say
+            "coverage": {k: rep["coverage"][k] for k in ("pairs_seen", "pairs_total",
+                                                       "covered_fraction", "ceiling")}
+            if explored.clean.points and explored.clean.points[0].pose is not None else None,
             "planning": {k: {"success_rate": v["success_rate"], "median_ratio": v["median_ratio"],
                              "cases": v["cases"]} for k, v in quality.items()},
             "plan": {k: demo_run[k] for k in ("program", "goal_reached", "distance",

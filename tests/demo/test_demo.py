@@ -37,6 +37,7 @@ def test_quick_demo_writes_the_report(tmp_path: Path) -> None:
     coverage = json.loads((out / "evaluation.json").read_text())["coverage"]
     assert 0 < coverage["pairs_seen"] <= coverage["pairs_total"]
     assert coverage["covered_fraction"] > 0
+    assert summary["coverage"]["pairs_seen"] == coverage["pairs_seen"]
     # the reactive-learning part: figures of issue 5 and the three policies compared
     for name in ("path_e2.png", "q_c.png", "q_a.png", "q_joint.png", "gaussians.png",
                  "evaluation.json"):

@@ -25,6 +25,8 @@ NUMBERS: dict[str, Any] = {
     "exploration": {"seconds": 60.2, "control_steps": 9000, "missed_deadlines": 0,
                     "repeated_frames": 0, "speed": None},
     "via_serial": False,
+    "coverage": {"pairs_seen": 20, "pairs_total": 22, "covered_fraction": 0.982,
+                 "ceiling": {"1": 1.0, "2": 0.996}},
     "rl": {"learned": {"collisions_per_1000": 1.5}, "random": {"collisions_per_1000": 40.0}},
     "files": ["report/dataset.json"], "seconds": 160.4,
 }
@@ -45,8 +47,10 @@ def test_the_demo_ends_with_a_short_table(fixed_numbers: None, tmp_path: Path) -
     assert len(text.splitlines()) < 25 and "{" not in text  # not the JSON
     for row in ("101 BPs (97 after preprocessing)", "h1 0.98", "h2 0.87", "elman 0.95",
                 "lookup 0.60", "lookup 1.25 (median)",
-                "[1, 0] reached, distance 0.5 (optimal 0.4)", "learned 1.5", "160.4"):
+                "[1, 0] reached, distance 0.5 (optimal 0.4)", "learned 1.5", "160.4",
+                "20 of 22 (state, decision) pairs, 0.98 covered"):
         assert row in text, row
+    assert "link latency" not in text  # in process there is no link
     assert text.splitlines()[-1].startswith(f"report written to {tmp_path / 'rep'}/")
 
 
@@ -56,3 +60,20 @@ def test_json_prints_the_summary_without_the_file_list(fixed_numbers: None,
     assert result.exit_code == 0, result.output
     expected = {k: v for k, v in NUMBERS.items() if k != "files"}
     assert json.loads(result.stdout) == expected
+
+
+def test_through_the_link_the_table_gives_its_latency(monkeypatch: pytest.MonkeyPatch,
+                                                       tmp_path: Path) -> None:
+    numbers = json.loads(json.dumps(NUMBERS))
+    numbers["via_serial"], numbers["coverage"] = True, None
+    numbers["exploration"].update(speed=4.0, latency_ms={"p50": 6.6, "p90": 8.37, "p99": 10.5})
+
+    async def run_demo(out: Path, *args: object, **kwargs: object) -> dict[str, Any]:
+        return numbers
+
+    monkeypatch.setattr(demo, "run_demo", run_demo)
+    result = CliRunner().invoke(app, ["demo", "--via-serial", "--out", str(tmp_path / "r")])
+    assert result.exit_code == 0, result.output
+    assert "serial ×4" in result.stdout
+    assert "p50 6.6, p90 8.4 ms (robot time" in result.stdout
+    assert "coverage" not in result.stdout

@@ -11,16 +11,20 @@ import pytest
 from controller.efsm.data.symbols import SymbolScheme
 from controller.efsm.explore.agent import BranchingAgent
 from controller.efsm.explore.run import dataset_meta, explore, random_decider
-from controller.experiments.demo import ARENA, StepCount, serial_agent, serial_emulator
+from controller.experiments.demo import (
+    ARENA,
+    SERIAL_SPEED,
+    StepCount,
+    serial_agent,
+    serial_emulator,
+)
 from controller.experiments.efsm import sim_truth
 from tests.conftest import on_time
 
 BPS = 3
 SEED = 0
-# The demo runs at 8x; on a 2-core machine whose cores are both busy with other work that misses
-# ~7 % of deadlines (6.25 ms of wall time per control step), while 4x keeps every deadline.
-# The test checks the mechanism (ScaledClock matched to --speed), so it takes the margin.
-SERIAL_SPEED = 4.0
+# The run goes at the demo's SERIAL_SPEED (4x); at 8x a 2-core machine whose cores are both
+# busy with other work missed ~7 % of deadlines (6.25 ms of wall time per control step).
 # A run that kept time: the full-size demo misses 0.3 % of its deadlines (camera warm-up).
 ON_TIME = 0.01
 
@@ -49,6 +53,9 @@ async def test_serial_exploration_matches_the_in_process_one() -> None:
     assert count.missed == 0  # lock-step
     got_symbols, got_d, got, wall = await on_time(_serial_explore)
     assert got.missed <= ON_TIME * got.steps, got.as_dict()
+    # lock-step: the command acts at the instant of its sensing; through the link it cannot
+    assert count.as_dict()["latency_ms"]["p90"] == 0.0
+    assert got.as_dict()["latency_ms"]["p50"] > 0.0
     assert got_symbols == symbols
     assert np.max(np.abs(np.subtract(got_d, d))) <= 0.02  # 70 mm of a 3.5 m d_max
     assert abs(got.steps - count.steps) <= 0.05 * count.steps
