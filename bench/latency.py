@@ -28,43 +28,21 @@ import _bench
 
 
 async def _cell(seed: int, delay_ms: float, matched: bool) -> dict[str, Any]:
-    import controller.experiments.efsm as efsm
-    from controller.efsm.data.preprocess import drop_reobservations
-    from controller.efsm.data.symbols import SymbolScheme
-    from controller.efsm.explore.online import (
-        DEFAULT_POLICY,
-        Learner,
-        OnlineConfig,
-        explore_online,
-        rule_for,
-    )
-    from controller.efsm.explore.policies import make_policy
-    from controller.efsm.explore.run import dataset_meta
-    from controller.efsm.models.modelfile import save_model
-    from controller.experiments.demo import ARENA, StepCount
+    from controller.experiments.demo_learn import explore_clean
+    from controller.experiments.efsm import evaluate_run
 
     delay = delay_ms / 1000
     t0 = time.perf_counter()
-    truth = efsm.sim_truth(ARENA, seed, command_delay_s=delay)
-    steps = StepCount()
-    truth.agent.observers = [steps]
-    meta = dataset_meta(truth.agent, f"sim:{ARENA}", seed)
-    async with truth.agent:
-        result = await explore_online(
-            truth.agent, make_policy(DEFAULT_POLICY, seed, SymbolScheme.from_meta(meta)), meta,
-            rule_for(None, 400), Learner(OnlineConfig(seed=seed)), labeller=truth.label)
-    clean, _ = drop_reobservations(result.data)
-    explored_s = time.perf_counter() - t0
-    row: dict[str, Any] = {"seed": seed, "delay_ms": delay_ms, "bps": len(result.data),
-                           "stopped_by": result.stopped_by, "explore_s": round(explored_s, 1),
-                           "latency_ms": steps.as_dict()["latency_ms"]}
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "model.pt"
-        save_model(result.model, path, clean, {"online": 1})
+        explored = await explore_clean(Path(tmp), seed, None, 400, None, delay)
+        info = explored.exploration
+        row: dict[str, Any] = {"seed": seed, "delay_ms": delay_ms, "bps": explored.before,
+                               "stopped_by": info["stopped_by"], "explore_s": info["seconds"],
+                               "latency_ms": info["latency_ms"]}
         for name, held_delay in (("heldout_0", 0.0), *((("heldout_matched", delay),)
                                                        if matched else ())):
-            report = await efsm.evaluate_run(path, arena=ARENA, seed=seed + 1,
-                                             command_delay_s=held_delay)
+            report = await evaluate_run(Path(tmp) / "model.pt", arena="efsm", seed=seed + 1,
+                                        command_delay_s=held_delay)
             row[name] = {
                 "elman": [round(h["symbol_accuracy"], 3) for h in report["horizons"].values()],
                 "lookup": [round(h["symbol_accuracy"], 3)

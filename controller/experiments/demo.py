@@ -194,7 +194,7 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
             # null through the link: the emulator's world is not in this process to say
             "coverage": {k: rep["coverage"][k] for k in ("pairs_seen", "pairs_total",
                                                        "covered_fraction", "ceiling")}
-            if explored.clean.points and explored.clean.points[0].pose is not None else None,
+            if serial_speed is None else None,
             "planning": {k: {"success_rate": v["success_rate"], "median_ratio": v["median_ratio"],
                              "cases": v["cases"]} for k, v in quality.items()},
             "plan": {k: demo_run[k] for k in ("program", "goal_reached", "distance",

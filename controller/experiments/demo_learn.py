@@ -51,7 +51,7 @@ class Explored:
 
 
 async def explore_clean(out: Path, seed: int, bps: int | None, max_bps: int,
-                        serial_speed: float | None) -> Explored:
+                        serial_speed: float | None, command_delay_s: float = 0.0) -> Explored:
     """Explore (`explore_stage`) and drop re-observations; writes dataset.json,
     dataset_clean.json and the on-line model, model.pt, into `out`."""
     from controller.efsm.data.dataset import save_dataset
@@ -60,7 +60,7 @@ async def explore_clean(out: Path, seed: int, bps: int | None, max_bps: int,
     from controller.efsm.models.modelfile import save_model
 
     data, exploration, model = await explore_stage(out / "dataset.json", seed, bps,
-                                                   serial_speed, max_bps)
+                                                   serial_speed, max_bps, command_delay_s)
     clean, pre = drop_reobservations(data)
     save_dataset(clean, out / "dataset_clean.json")
     seconds = float(exploration["training_seconds"])
@@ -71,11 +71,13 @@ async def explore_clean(out: Path, seed: int, bps: int | None, max_bps: int,
 
 
 async def explore_stage(out: Path, seed: int, bps: int | None, serial_speed: float | None,
-                        max_bps: int = 400) -> tuple[EfsmDataset, dict[str, Any], ElmanNet]:
+                        max_bps: int = 400, command_delay_s: float = 0.0
+                        ) -> tuple[EfsmDataset, dict[str, Any], ElmanNet]:
     """Exploration of the efsm arena with on-line training and the default policy, until the
     stopping rule says stop (`bps` None, at most `max_bps`) or `bps` BPs, in process or
     (`serial_speed`) through the emulator (training then in a worker process); the dataset,
-    how well the control loop kept time (and the on-line training's rounds), and the model."""
+    how well the control loop kept time (and the on-line training's rounds), and the model.
+    `command_delay_s`: in process, the simulated robot's (`SimRobot`; bench/latency.py)."""
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.explore.online import (
         DEFAULT_POLICY,
@@ -95,7 +97,7 @@ async def explore_stage(out: Path, seed: int, bps: int | None, serial_speed: flo
     with contextlib.ExitStack() as stack:
         if serial_speed is None:
             # The true states and poses let the evaluation say what the run covered.
-            truth = sim_truth(ARENA, seed)
+            truth = sim_truth(ARENA, seed, command_delay_s=command_delay_s)
             agent, source, labeller = truth.agent, f"sim:{ARENA}", truth.label
         else:
             emu = stack.enter_context(serial_emulator(seed, serial_speed))
