@@ -5,21 +5,28 @@ Run: .venv/bin/python bench/efsm_determinism.py [--arena efsm] [--seed 101] [--p
 A run of `--points` BPs with random decisions (seed) finds the states; from the first BP of
 each state, both decisions are rolled out `--repeats` times with the world's and the
 firmware's noise generators re-seeded (1000 + k, 2000 + k), the world restored in between.
+
+Or `--visits N --seeds S …`: over one run of N random BPs per seed, the outcomes each (true
+state, decision) pair had on its visits, which come from different poses within the state and
+different histories (what a state's name leaves out). One JSON line per seed: the share of
+transitions that were not their pair's most frequent outcome, and the pairs with several.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import json
 import time
-from collections import Counter
+from collections import Counter, defaultdict
 
-import _bench  # noqa: F401  (first: takes bench/ off sys.path)
+import _bench  # first: takes bench/ off sys.path
 import numpy as np
 
 from controller.efsm.data.symbols import SymbolScheme
 from controller.efsm.evaluation.heldout import held_out_run
 from controller.efsm.explore.agent import BranchingTimeout
+from controller.efsm.explore.run import dataset_meta, explore, random_decider
 from controller.efsm.truth.sim import Saved
 from controller.experiments.efsm import sim_truth
 from drivers.sim import SimRobot
@@ -63,11 +70,38 @@ async def main(arena: str, seed: int, points: int, repeats: int) -> None:
           f"({repeats} noise seeds each; {time.perf_counter() - t0:.0f} s)")
 
 
+async def visits(arena: str, seed: int, n: int) -> dict[str, object]:
+    t0 = time.perf_counter()
+    truth = sim_truth(arena, seed)
+    async with truth.agent:
+        data = await explore(truth.agent, n, random_decider(np.random.default_rng(seed)),
+                             dataset_meta(truth.agent, f"sim:{arena}", seed),
+                             labeller=truth.label)
+    outcomes: dict[tuple[str, int], Counter[str]] = defaultdict(Counter)
+    for here, there in zip(data.points, data.points[1:], strict=False):
+        outcomes[(str(here.state), here.a)][str(there.state)] += 1
+    minority = sum(c.total() - max(c.values()) for c in outcomes.values())
+    return {"arena": arena, "seed": seed, "branching_points": n,
+            "states": len({q for q, _ in outcomes}), "pairs": len(outcomes),
+            "minority_share": round(minority / (n - 1), 4),
+            "several_outcomes": {f"{q}/{a}": dict(c) for (q, a), c in sorted(outcomes.items())
+                                 if len(c) > 1},
+            "seconds": round(time.perf_counter() - t0, 1)}
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--arena", default="efsm")
     ap.add_argument("--seed", type=int, default=101)
     ap.add_argument("--points", type=int, default=40)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--visits", type=int, default=0, metavar="N",
+                    help="only: outcomes per pair over N random BPs of each of --seeds")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5, 6])
     args = ap.parse_args()
-    asyncio.run(main(args.arena, args.seed, args.points, args.repeats))
+    if args.visits:
+        print(f"# machine: {_bench.machine()}")
+        for sd in args.seeds:
+            print(json.dumps(asyncio.run(visits(args.arena, sd, args.visits))), flush=True)
+    else:
+        asyncio.run(main(args.arena, args.seed, args.points, args.repeats))

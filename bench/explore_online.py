@@ -223,6 +223,8 @@ def main() -> None:
                         cover_tries=0 if args.no_stop else args.cover_tries, test=args.test,
                         plateau_z=args.plateau_z)
     print(f"# rule: {json.dumps(rule.as_dict())}, training: {OnlineConfig()}")
+    if args.save is not None:
+        args.save.mkdir(parents=True, exist_ok=True)  # before the runs, not after their minutes
     held = HeldOutSet()
     runs = []
     for policy in args.policies:

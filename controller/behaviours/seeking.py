@@ -145,8 +145,14 @@ class FindAnother(Behaviour):
 
 
 class FindWall(Behaviour):
-    """Turn right about `turn_deg` (by odometry), then Braitenberg until a wall is on the right
-    within the wall follower's reach, then right-wall following. `done` once following.
+    """Turn right `turn_deg` (by odometry), then Braitenberg until a wall is on the right within
+    the wall follower's reach or anything is ahead, then right-wall following (which turns left
+    until a wall met ahead is on the right). `done` once following.
+
+    Handing over only for a wall on the right let Braitenberg turn away from a wall met at a
+    slant with it on the left; the leg then crossed the room, and which of the two happened
+    depended on a few degrees. With a camera, a coloured object near and ahead during the leg
+    is passed on the left by an arc (`_veer`) instead of being met.
 
     A small post on the right looks like a wall to the IR sensors, and following it goes round
     and round. So while following, the heading from the encoders is watched: a full clockwise
@@ -171,6 +177,9 @@ class FindWall(Behaviour):
         self.lap_mm = 2.0 * math.pi * (post + model.body_radius_mm + self.follow.gap)
         self.breakaway_rad = math.radians(breakaway_deg)
         self.breakaways = 0  # posts left so far
+        # An object fills ~2 % of the frame when it is observed (the detector's 100 of 80×60
+        # pixels); at half that it is ~0.5 m away, far enough to pass it by a small arc.
+        self.landmark_fraction, self.landmark_cx, self.veer_rad_s = 0.01, 0.5, 1.0
         self.reset()
 
     def reset(self) -> None:
@@ -191,16 +200,24 @@ class FindWall(Behaviour):
         if self._start_theta is None:
             self._start_theta = obs.pose.theta
         if self._phase == "turn-right":
-            if self._start_theta - obs.pose.theta < self.turn_rad:
-                return _spin(self.model, -self.turn_rate)
+            # The last step of the turn is slowed to what remains: at full rate a step turns
+            # ~4°, and that scatter of the leg's heading moved where the leg met a wall by
+            # ~100 mm between visits of one state, so one decision led to different places.
+            left = self.turn_rad - (self._start_theta - obs.pose.theta)
+            wheels = _spin(self.model, -min(self.turn_rate, left / self.model.control_period_s))
+            if left > 0 and wheels != STOP:
+                return wheels
             self._phase = "braitenberg"
         if self._phase == "break-away":
             if obs.pose.theta - self._start_theta < self.breakaway_rad:
                 return _spin(self.model, self.turn_rate)
             self._phase = "braitenberg"
         if self._phase == "braitenberg":
+            if (veer := self._veer(obs)) is not None:
+                return veer
             gap = self.ir.right_clearance(obs.proximity)
-            if gap is None or gap > self.catch:
+            ahead = self.ir.nearest_ahead(obs.proximity)
+            if (gap is None or gap > self.catch) and ahead is None:
                 return self.braitenberg.step(obs)
             self._phase = "wall-follow"
             self._trail.clear()
@@ -210,6 +227,22 @@ class FindWall(Behaviour):
             self._phase, self._start_theta = "break-away", obs.pose.theta
             return _spin(self.model, self.turn_rate)
         return self.follow.step(obs)
+
+    def _veer(self, obs: Observation) -> WheelCommand | None:
+        """An arc to the right while a coloured object is near and ahead, else None.
+
+        A leg aimed at an object met it instead of a wall, and whether the object was then in
+        the camera's view at the hand-off decided the next BP: one decision from one place
+        led to two. Passing the object on the left keeps the leg for walls."""
+        cam = obs.camera
+        if cam is None:
+            return None
+        if not any(b.fraction >= self.landmark_fraction and abs(b.cx) < self.landmark_cx
+                   for b in cam.blobs.values()):
+            return None
+        half = self.veer_rad_s * self.model.wheel_base_mm / 2.0
+        v = self.braitenberg.cruise
+        return WheelCommand.from_mm_s(self.model, v + half, v - half)
 
     def _circling(self, obs: Observation) -> bool:
         """A full clockwise turn within the last `lap_mm` of path."""

@@ -183,3 +183,35 @@ async def test_find_wall_leaves_a_post_it_circles_and_follows_a_wall(
                                      include_objects=False) for p in tail])
     assert float(((gaps >= 10) & (gaps <= 60)).mean()) >= 0.95  # a wall of the room instead
     assert world.collisions == 0
+
+
+async def test_find_wall_passes_an_object_its_leg_aims_at() -> None:
+    """From (400, 300) facing west the leg after the right turn heads north, straight at the
+    blue post (400, 780). Taken for a wall, the post was followed, circled and left (one
+    break-away), and where the robot then stood decided the next BP. With the camera it now
+    arcs right of the post while the post is near and ahead, and meets a wall of the room."""
+    pose = (400.0, 300.0, math.pi)
+    world, track, behaviour = await drive("efsm", "find-wall", 2500, 0, pose, camera=True)
+    assert behaviour.breakaways == 0  # type: ignore[attr-defined]
+    blue = min(math.hypot(p[0] - 400.0, p[1] - 780.0) - 20.0 for p in track.poses)
+    assert blue > 60  # never within the wall follower's reach of the post (gap 42 + margin)
+    follow = [p for p, phase in zip(track.poses, track.phases, strict=True)
+              if phase == "wall-follow"]
+    assert len(follow) > 1000
+    gaps = np.array([right_clearance(p, world.arena, world.model.body_radius_mm,
+                                     include_objects=False) for p in follow[-1000:]])
+    assert float(((gaps >= 10) & (gaps <= 60)).mean()) >= 0.95  # a wall of the room
+    assert world.collisions == 0
+
+
+@pytest.mark.parametrize("seed", range(8))
+async def test_find_wall_turns_ninety_degrees_whatever_the_wheels_slip(seed: int) -> None:
+    """The turn stops on the encoders' heading. At full rate one step turns ~4.3° (5 speed
+    units), so where slip made the odometry cross 90° one step late the robot turned ~94°:
+    seeds 1, 2, 5, 7 did. The last step now turns only what remains; it can be off by at most
+    half of one speed unit's step (0.43°) plus the slip of that step."""
+    start = 1.0
+    _, track, _ = await drive("efsm", "find-wall", 60, seed, (750.0, 500.0, start))
+    heading = track.poses[track.phases.index("braitenberg")][2]
+    turned = (heading - start + math.pi) % (2 * math.pi) - math.pi
+    assert math.degrees(turned) == pytest.approx(-90.0, abs=1.0)

@@ -4,7 +4,10 @@ The digest covers every control step (readings, odometry, camera features, the f
 command, the behaviour's phase), the branching points and the firmware's final state. It was
 recorded from the code before the per-step speed-ups of issue 17 (commit 14e6455;
 `python tests/controller/test_ctl_exploration_digest.py SEED BPS` prints it), so any change
-to what a seed gives — not only to its speed — fails here.
+to what a seed gives — not only to its speed — fails here. Seed 0's was recorded again when
+find-wall changed on purpose (its turn ends at 90°, anything ahead hands over to the wall
+follower, a coloured object ahead is passed): its sixth BP comes after a find-wall segment;
+seed 3's four BPs have none and kept their digest.
 """
 
 from __future__ import annotations
@@ -21,8 +24,9 @@ from controller.experiments.efsm import sim_truth
 from controller.loop import StepRecord
 
 #: (seed, branching points) → (control steps, SHA-256 of the run), recorded at commit 14e6455
+#: (seed 0: after find-wall's change)
 EXPECTED = {
-    (0, 6): (2248, "202679a9f12e437bb3ab91e67d17a9f56e5dcb2f93200185a2465e9a552553ff"),
+    (0, 6): (1915, "6cb74a191af01592422a36fa169855eb4fdef845e3d6c6497637980b8a66cdda"),
     (3, 4): (1387, "571a596b426bf3d9b2dbefaba5f27cf36facb0fd669bd37abaf69f530476ed75"),
 }
 
