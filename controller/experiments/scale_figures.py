@@ -43,6 +43,10 @@ def draw_scale(lines: Sequence[dict[str, Any]], folder: Path) -> list[Path]:
         if line.get("ceiling"):  # the best a predictor that knows the state can do
             hs = sorted(int(h) for h in line["ceiling"])
             ax.plot(hs, [line["ceiling"][str(h)] for h in hs], "k:", label="ceiling")
+        if line.get("history_ceiling"):  # the best one that knows only the history's symbols
+            hs = sorted(int(h) for h in line["history_ceiling"])
+            ax.plot(hs, [line["history_ceiling"][str(h)] for h in hs], "k--", lw=0.8,
+                    label="history ceiling")
         ax.set_title(f"N = {line['N']}, K = {line['K']}: {line['true_graph']['states']} states "
                      f"from the start, {line['test_graph_states']} held out; {line['bps']} BPs",
                      fontsize=8)

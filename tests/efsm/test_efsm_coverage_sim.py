@@ -52,7 +52,7 @@ async def test_held_out_report_has_the_coverage_block() -> None:
             assert m["mse"] is None or m["mse"] >= 0.0
             assert m["symbol_accuracy"] is None or 0.0 <= m["symbol_accuracy"] <= 1.0
     world = json.loads(json.dumps(report))["world"]
-    assert set(world) == {"stochastic_pairs", "ceiling", "expected"}
+    assert set(world) == {"stochastic_pairs", "ceiling", "history_ceiling", "expected"}
     assert set(world["ceiling"]) == set(world["expected"]) == {"1", "2", "3"}
     for h in ("1", "2", "3"):
         assert 0.0 <= world["expected"][h]["symbol_accuracy"] <= 1.0

@@ -12,7 +12,7 @@ from controller.efsm.data.symbols import SymbolScheme
 from controller.efsm.evaluation.coverage import by_name
 from controller.efsm.evaluation.world import outcome_counts, world_lines, world_scores
 from controller.efsm.models.forecaster import FloatArray
-from controller.efsm.truth.graph import GraphRollout, chapter_graph
+from controller.efsm.truth.graph import EfsmGraph, GraphRollout, Transition, chapter_graph
 
 G = chapter_graph()
 SCHEME = SymbolScheme()
@@ -78,3 +78,58 @@ def test_a_deterministic_world_has_no_stochastic_pair_and_a_perfect_ceiling() ->
     assert w.block()["stochastic_pairs"] == []
     assert (w.ceiling_hits == 1.0).all() and (w.expected_hits == 1.0).all()
     assert world_lines(w.block())[0].endswith("none")
+
+
+# Two red places A1 and A2 that only their context tells apart: from A1 decision 0 leads to
+# green, from A2 to blue; decision 1 swaps A1 and A2; green leads back to A1, blue to A2.
+ALIASED = EfsmGraph(
+    outputs={"A1": (0.5, 0.0, 0.0), "A2": (0.5, 0.0, 0.0), "G": (0.0, 0.5, 0.0),
+             "B": (0.0, 0.0, 0.5)},
+    transitions={("A1", 0): Transition("G", 0.2), ("A1", 1): Transition("A2", 0.3),
+                 ("A2", 0): Transition("B", 0.2), ("A2", 1): Transition("A1", 0.3),
+                 ("G", 0): Transition("A1", 0.2), ("G", 1): Transition("A1", 0.2),
+                 ("B", 0): Transition("A2", 0.2), ("B", 1): Transition("A2", 0.2)},
+    start="A1")
+
+
+def aliased_run(states: list[str], decisions: list[int]) -> EfsmDataset:
+    return EfsmDataset(meta=DatasetMeta(source="synthetic:test"), points=tuple(
+        BranchingPoint(s=ALIASED.outputs[q], d=0.0 if i == 0 else 0.2, a=a, state=q)
+        for i, (q, a) in enumerate(zip(states, decisions, strict=True))))
+
+
+class AliasedModel:
+    """Predicts from A1 whatever it is given (the history ceiling does not depend on it)."""
+
+    n_s = 3
+
+    def start(self, history: FloatArray, current: FloatArray) -> GraphRollout:
+        return GraphRollout(ALIASED, ["A1"])
+
+
+def test_the_history_ceiling_is_what_the_symbols_so_far_tell_about_the_state() -> None:
+    out = outcome_counts(ALIASED, [])
+    # BP 0 alone is "red": A1 or A2. A guess of the next symbol after decision 0 (green or
+    # blue) is right from one of them only, whichever it is, so over both starts exactly half.
+    alone = [world_scores(AliasedModel(), ALIASED, aliased_run([q], [0]), [0], 1, SCHEME,
+                          out).history_hits[:, 0] for q in ("A1", "A2")]
+    assert alone[0][0] + alone[1][0] == 1.0  # program 0: one of the two starts is right
+    assert alone[0][1] == alone[1][1] == 1.0  # program 1: red either way
+    # Green, then decision 1 → A1: the history names the place, and the ceiling is perfect.
+    told = aliased_run(["G", "A1"], [1, 0])
+    w = world_scores(AliasedModel(), ALIASED, told, [1], 3, SCHEME, out)
+    assert (w.history_hits == 1.0).all() and (w.ceiling_hits == 1.0).all()
+    # Blue, then → A2: the model (which assumes A1) is wrong where the history is not.
+    w2 = world_scores(AliasedModel(), ALIASED, aliased_run(["B", "A2"], [0, 0]), [1], 1,
+                      SCHEME, out)
+    assert w2.history_hits[:, 0].tolist() == [1.0, 1.0]
+    assert w2.expected_hits[0, 0] == 0.0  # the model says green, the world blue
+    assert "history's symbols: 1.00" in world_lines(w2.block())[1]
+
+
+def test_the_history_ceiling_never_exceeds_the_state_knowing_one() -> None:
+    out = outcome_counts(G, [(TRAIN, by_name(G))])
+    test = run(["O1w", "O2e", "O1w", "O3n"])
+    w = world_scores(GraphModel("O1w"), G, test, [0, 2], 3, SCHEME, out)
+    assert (w.history_hits <= w.ceiling_hits + 1e-12).all()
+    assert w.history_hits.mean() > 0.0
