@@ -54,6 +54,9 @@ def explore_cmd(
     seed: Annotated[int, typer.Option()] = 0,
     view: Annotated[str | None, typer.Option(help=VIEW_HELP)] = None,
     regime: Annotated[str, typer.Option(help=REGIME_HELP)] = "default",
+    hidden: Annotated[int, typer.Option(
+        min=1, help="hidden units of the on-line learner, whose errors the stopping rule "
+        "scores (give `efsm train` the same)")] = 8,
 ) -> None:
     """Explore while the map trains on-line, until its own prediction error says it has
     learned enough (or --branching-points N); Ctrl-C keeps every BP recorded so far.
@@ -76,7 +79,7 @@ def explore_cmd(
     data = run_async(explore_run(out, branching_points, seed, arena=arena, port=port,
                                  camera=camera, speed=speed, progress=True, policy=policy,
                                  max_branching_points=max_branching_points, view=view,
-                                 stop_test=stop_test))
+                                 stop_test=stop_test, hidden=hidden))
     typer.echo(f"wrote {len(data)} branching points to {out} (stopped by "
                f"{data.meta.stopped_by})")
 

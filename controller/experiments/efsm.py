@@ -125,7 +125,7 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
                       camera: str | None = None, speed: float = 1.0, progress: bool = False,
                       policy: str = "balanced", max_branching_points: int = 600,
                       view: str | None = None, camera_noise: float | None = None,
-                      stop_test: str | None = None) -> EfsmDataset:
+                      stop_test: str | None = None, hidden: int = 8) -> EfsmDataset:
     """Explore with on-line training (`controller.efsm.explore.online`), in the simulated
     `arena` or on the robot at `port` with its `camera` (training then runs in a worker
     process); the dataset is rewritten to `out` after every BP. `branching_points` None: until
@@ -133,7 +133,8 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
     fixed budget. Decisions by `policy` (random | balanced | directed | uncertain), seeded by
     `seed`. `view` HOST:PORT serves the live page (`controller.view`). `camera_noise`: the
     simulated camera's σ (None: the preset's). `stop_test`: the rule's test, clean | plateau
-    (`controller.efsm.explore.prequential`; None: `DEFAULT_STOP_TEST`)."""
+    (`controller.efsm.explore.prequential`; None: `DEFAULT_STOP_TEST`). `hidden`: the on-line
+    learner's hidden units, whose predictions the stopping rule scores."""
     check_output_path(out)
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.explore.online import (
@@ -167,7 +168,7 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
         result = await explore_online(
             agent, chosen, meta,
             rule_for(branching_points, max_branching_points, test),
-            Learner(OnlineConfig(seed=seed), background=port is not None), out=out,
+            Learner(OnlineConfig(seed=seed, hidden=hidden), background=port is not None), out=out,
             labeller=labeller)
     return result.data
 

@@ -111,7 +111,7 @@ async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
     stuck = None
     try:
         data = await explore_run(data_path, size.bps, seed, arena=str(arena_path),
-                                 max_branching_points=size.max_bps)
+                                 max_branching_points=size.max_bps, hidden=size.hidden)
     except BranchingTimeout as exc:
         # The robot got stuck (a generated arena's check walks each decision once, not for
         # hundreds of BPs): carry on with the BPs it saved, and say so in the line.

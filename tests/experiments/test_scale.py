@@ -11,12 +11,13 @@ from typing import Any
 
 import pytest
 
+from controller.efsm.models.modelfile import load_model
 from controller.experiments.scale import MODELS, ScaleSize, goals_met, run_scale, summary
 from controller.experiments.scale_figures import draw_scale, read_lines
 
 BPS, HORIZON, GOALS = 24, 3, 4
 SIZE = ScaleSize(bps=BPS, iterations=60, members=2, gru_iterations=30, test_bps=14,
-                 horizon=HORIZON, goals=GOALS, plan_horizon=3, plan_budget=4)
+                 horizon=HORIZON, goals=GOALS, plan_horizon=3, plan_budget=4, hidden=5)
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +35,12 @@ def test_line_shape_and_numbers(line: dict[str, Any]) -> None:
     assert (line["N"], line["K"], line["seed"]) == (3, 3, 1)
     for name in ("arena", ):
         assert Path(line[name]).exists()
+    # one network size for the on-line learner (whose errors the stopping rule scores) and
+    # the model trained after it
+    data = json.loads((Path(line["arena"]).parent / "dataset-n3-k3-s1.json").read_text())
+    assert data["meta"]["exploration"]["training"]["hidden"] == SIZE.hidden
+    model, _, _ = load_model(Path(line["arena"]).parent / "model-n3-k3-s1.pt")
+    assert model.config.hidden == SIZE.hidden
     # a fixed budget: exactly that many BPs, and the rule did not stop it
     assert line["bps"] == BPS
     assert line["stopped_by"] == "budget" and line["stopped_by_rule"] is False

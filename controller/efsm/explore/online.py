@@ -236,7 +236,7 @@ def _summary(policy: Policy, rule: StoppingRule, learner: Learner, curve: Preque
             "training": {"first_at": cfg.first_at, "every": cfg.every,
                          "first_iterations": cfg.first_iterations,
                          "round_iterations": cfg.round_iterations,
-                         "final_iterations": cfg.final_iterations,
+                         "final_iterations": cfg.final_iterations, "hidden": cfg.hidden,
                          "background": learner.background,
                          "rounds": [[r.started_at, r.adopted_at, round(r.seconds, 2)]
                                     for r in learner.rounds]},
