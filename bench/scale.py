@@ -1,7 +1,7 @@
 """Scaling benchmark (issue 15): generated arenas end to end, one JSON line per arena.
 
 Run: nice -n 10 .venv/bin/python bench/scale.py [--landmarks 3 5 10] [--colours 3] [--seed 1]
-[--max-bps 600 | --max-bps 600 600 400] [--bps B] [--hidden 8] [--goals 60] [--horizon 10]
+[--max-bps 600 | --max-bps 600 600 400] [--bps B] [--hidden 32] [--goals 60] [--horizon 10]
 [--out DIR] [--jsonl FILE] [--figures DIR]; or `--from-jsonl FILE [--figures DIR]`: redraw only.
 
 Per arena (`controller.experiments.scale.scale_arena`): generate and validate, explore with the
@@ -35,7 +35,8 @@ def main() -> None:
     p.add_argument("--max-bps", type=int, nargs="+", default=[600])
     p.add_argument("--bps", type=int,
                    help="a fixed exploration budget instead of the stopping rule")
-    p.add_argument("--hidden", type=int, default=8, help="Elman hidden units")
+    p.add_argument("--hidden", type=int, default=ScaleSize.hidden,
+                   help="Elman hidden units (on-line learner and final model)")
     p.add_argument("--goals", type=int, default=60)
     p.add_argument("--horizon", type=int, default=10)
     p.add_argument("--out", type=Path, default=Path("/tmp/scale"))

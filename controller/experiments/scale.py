@@ -35,7 +35,12 @@ class ScaleSize:
     bps: int | None = None  # a fixed exploration budget instead of the rule (tests)
     iterations: int = 5000  # Elman training (`train_run`'s default)
     members: int = 8
-    hidden: int = 8  # Elman hidden units (`train_run`'s default)
+    #: Elman hidden units, of the on-line learner and of the model trained after it. Not the
+    #: chapter's 8 (`train_run`'s default): the same datasets trained with 8 / 32 gave at
+    #: h1 / h5 / h10 N = 10 0.84 / 0.43 / 0.33 against 0.92 / 0.75 / 0.65, N = 5 0.91 / 0.88 /
+    #: 0.84 against 0.99 / 0.94 / 0.87, N = 3 0.96 / 0.95 / 0.92 against 0.97 / 0.93 / 0.88;
+    #: 64 units were no better at N = 10 (bench/RESULTS.md, issue 15, round 6)
+    hidden: int = 32
     gru_iterations: int = 2000  # the GRU baseline (`fit_baselines`' default)
     test_bps: int = 60  # the held-out run
     horizon: int = 10  # evaluation
