@@ -35,18 +35,28 @@ def _spin(model: RobotModel, rad_s: float) -> WheelCommand:
 
 class Approach(Behaviour):
     """Steer to the colour's centroid; stop and report done once it fills `reached` of the frame.
-    While the colour is out of sight it turns left on the spot to look for it, whatever the IR
-    sees. In sight, an obstacle closer than `avoid_mm` to a forward sensor hands the wheels to
-    Braitenberg avoidance (the target is still far when it is reached, so what the IR sees is
-    in the way)."""
+    While the colour is out of sight it turns on the spot to look for it, whatever the IR sees,
+    towards the side where it was last seen (left before it was seen). In sight, an obstacle
+    closer than `avoid_mm` to a forward sensor hands the wheels to Braitenberg avoidance (the
+    target is still far when it is reached, so what the IR sees is in the way), for at least
+    `avoid_steps` control steps while the target, in full view, is farther than observed.
+
+    Handing back at the threshold livelocked next to a post with the target beyond it
+    (generated arena N = 3, bench/RESULTS.md, issue 15 round 6): avoidance turned the robot on
+    the spot until the post left the sensors' threshold and the target the frame on the right,
+    the search turned left a full turn back to the target with the post ahead, and so on for
+    8,000 steps without moving. Committed for a while, avoidance has the time to move the
+    robot on, and searching to the side it was last seen finds the target again at once."""
 
     name = "approach"
 
     def __init__(self, model: RobotModel, colour: str = "red", cruise_mm_s: float | None = None,
                  reached: float = REACHED_FRACTION, gain_rad_s: float = 2.0,
-                 search_rad_s: float = 1.0, avoid_mm: float | None = None) -> None:
+                 search_rad_s: float = 1.0, avoid_mm: float | None = None,
+                 avoid_steps: int = 20) -> None:
         super().__init__(model)
         self.ir = IRGeometry(model)
+        self.avoid_steps = avoid_steps
         self.avoid_mm = avoid_mm if avoid_mm is not None else 0.5 * model.ir.range_mm
         self.avoid = Braitenberg(model, cruise_mm_s)
         if colour not in COLOURS:
@@ -59,6 +69,8 @@ class Approach(Behaviour):
 
     def reset(self) -> None:
         self._reached = False
+        self._avoiding = 0  # avoidance steps still committed
+        self._side = 1.0  # +1: search left (counter-clockwise), −1: right
 
     @property
     def done(self) -> bool:
@@ -73,15 +85,23 @@ class Approach(Behaviour):
         if self._reached or blob.fraction >= self.reached:
             self._reached = True
             return STOP
+        if self._avoiding > 0:
+            self._avoiding -= 1
+            return self.avoid.step(obs)
         if blob.fraction < self.visible:
             # Before avoidance: turning on the spot cannot hit anything, and avoiding an
             # obstacle that is the target itself, out of view beside the robot, kept the robot
             # circling it for the whole segment (efsm arena, held-out seed 5010).
-            return _spin(self.model, self.search)
+            return _spin(self.model, self.search * self._side)
+        self._side = 1.0 if blob.cx <= 0.0 else -1.0
         ahead = self.ir.nearest_ahead(obs.proximity)
         side = self.ir.nearest_side(obs.proximity)
         if (ahead is not None and ahead < self.avoid_mm) or \
                 (side is not None and side < 0.4 * self.avoid_mm):
+            # Only for a target far and in full view: one cut by the frame's edge looks small
+            # however near it is, and avoiding a near target commits to circling it.
+            if blob.fraction < OBSERVED_FRACTION and abs(blob.cx) < 0.8:
+                self._avoiding = self.avoid_steps - 1
             return self.avoid.step(obs)
         turn = self.gain * blob.cx  # cx > 0: object on the right, turn clockwise
         speed = self.cruise * max(0.0, 1.0 - abs(blob.cx))

@@ -6,7 +6,9 @@ Ground truth (collisions, true pose) comes from the world; the behaviours only s
 from __future__ import annotations
 
 import itertools
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -119,6 +121,41 @@ async def test_approach_turns_to_a_target_beside_it_instead_of_circling_it() -> 
                                           (468.0, 731.0, bearing - math.pi / 2), camera=True)
     assert behaviour.done and track.phases[-1] == "reached"
     assert path_length(track.poses) < 20  # turned on the spot
+    assert world.collisions == 0
+
+
+def post_and_target_arena(tmp_path: Path) -> str:
+    """The room `bench/scale.py` generated for N = 3, K = 3, seed 1 (1.5 × 1 m): green post at
+    (949, 249), blue beyond it at (1262, 601), red at (650, 793)."""
+    objects = [(1, "1 green", 949.3, 249.0, [30, 200, 40]), (2, "2 red", 650.0, 793.2,
+               [220, 30, 30]), (3, "3 blue", 1261.5, 600.8, [30, 60, 220])]
+    corners = [(0.0, 0.0), (1500.0, 0.0), (1500.0, 1000.0), (0.0, 1000.0)]
+    arena = {
+        "version": 1, "name": "post-and-target", "robot": "khepera2", "wall_height": 50.0,
+        "wall_colour": [150, 150, 150], "floor_colour": [90, 90, 90],
+        "background_colour": [200, 200, 200],
+        "walls": [{"x1": a[0], "y1": a[1], "x2": b[0], "y2": b[1], "reflectivity": 1.0}
+                  for a, b in zip(corners, corners[1:] + corners[:1], strict=True)],
+        "objects": [{"id": i, "name": n, "x": x, "y": y, "radius": 20.0, "height": 60.0,
+                     "colour": c, "reflectivity": 1.0} for i, n, x, y, c in objects],
+        "lamps": [], "start": {"x": 150.0, "y": 75.0, "theta_deg": 0.0}}
+    path = tmp_path / "post-and-target.json"
+    path.write_text(json.dumps(arena))
+    return str(path)
+
+
+@pytest.mark.parametrize("heading_deg", [0, 15, 52, 180])
+async def test_approach_goes_round_a_post_between_it_and_the_target(tmp_path: Path,
+                                                                    heading_deg: int) -> None:
+    """6 mm from the green post with blue beyond it, 30° to the post's left: where the post
+    stopped the approach, avoidance turned the robot until blue left the frame, the search
+    turned left a full turn back to blue with the post ahead, and that went on for 8,000
+    steps without moving (a generated arena's exploration got stuck so)."""
+    world, track, behaviour = await drive(post_and_target_arena(tmp_path), "approach-blue",
+                                          3000, 0, (889.0, 236.0, math.radians(heading_deg)),
+                                          camera=True)
+    assert behaviour.done and track.phases[-1] == "reached"
+    assert object_distance(world, "blue") < 200
     assert world.collisions == 0
 
 
