@@ -35,18 +35,20 @@ def _spin(model: RobotModel, rad_s: float) -> WheelCommand:
 
 class Approach(Behaviour):
     """Steer to the colour's centroid; stop and report done once it fills `reached` of the frame.
-    While the colour is out of sight it turns on the spot to look for it, whatever the IR sees,
-    towards the side where it was last seen (left before it was seen). In sight, an obstacle
-    closer than `avoid_mm` to a forward sensor hands the wheels to Braitenberg avoidance (the
-    target is still far when it is reached, so what the IR sees is in the way), for at least
-    `avoid_steps` control steps while the target, in full view, is farther than observed.
+    While the colour is out of sight it turns left on the spot to look for it, whatever the IR
+    sees. In sight, an obstacle closer than `avoid_mm` to a forward sensor hands the wheels to
+    Braitenberg avoidance (the target is still far when it is reached, so what the IR sees is
+    in the way), for at least `avoid_steps` control steps while the target, in full view, is
+    farther than observed.
 
     Handing back at the threshold livelocked next to a post with the target beyond it
     (generated arena N = 3, bench/RESULTS.md, issue 15 round 6): avoidance turned the robot on
     the spot until the post left the sensors' threshold and the target the frame on the right,
     the search turned left a full turn back to the target with the post ahead, and so on for
     8,000 steps without moving. Committed for a while, avoidance has the time to move the
-    robot on, and searching to the side it was last seen finds the target again at once."""
+    robot on. (Searching towards the side the target was last seen instead livelocked too:
+    a far target at the frame's edge beyond an obstacle, avoidance turning left and the
+    search right, in two generated arenas the old search passed.)"""
 
     name = "approach"
 
@@ -70,7 +72,6 @@ class Approach(Behaviour):
     def reset(self) -> None:
         self._reached = False
         self._avoiding = 0  # avoidance steps still committed
-        self._side = 1.0  # +1: search left (counter-clockwise), −1: right
 
     @property
     def done(self) -> bool:
@@ -92,8 +93,7 @@ class Approach(Behaviour):
             # Before avoidance: turning on the spot cannot hit anything, and avoiding an
             # obstacle that is the target itself, out of view beside the robot, kept the robot
             # circling it for the whole segment (efsm arena, held-out seed 5010).
-            return _spin(self.model, self.search * self._side)
-        self._side = 1.0 if blob.cx <= 0.0 else -1.0
+            return _spin(self.model, self.search)
         ahead = self.ir.nearest_ahead(obs.proximity)
         side = self.ir.nearest_side(obs.proximity)
         if (ahead is not None and ahead < self.avoid_mm) or \
