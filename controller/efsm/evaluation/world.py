@@ -21,7 +21,7 @@ distribution of (state, distance) outcomes. Per horizon:
   name does not, so this ceiling is a guide, not a hard bound.)
 - `history_ceiling`: the same predictor told the history's symbols and decisions instead of
   the start state — the Bayes filter on those distributions from a uniform belief over the
-  graph's states (`history_belief`). Models see no more than the history, so where they fall
+  graph's states (`history_beliefs`). Models see no more than the history, so where they fall
   short of it the learner is to blame, not what the history allows; where it falls short of
   `ceiling`, the start cannot be told from its symbols (a model also reads the distances d,
   which may tell more, so this too is a guide).
@@ -135,15 +135,18 @@ class Chain:
         return b / b.sum() if b.sum() > 0.0 else np.full(len(b), 1.0 / len(b))
 
 
-def history_belief(chain: Chain, test: EfsmDataset, t: int, scheme: SymbolScheme
-                   ) -> FloatArray:
-    """P(state at BP t | the symbols of BPs 0..t and the decisions of BPs 0..t−1)."""
-    observed = scheme.symbols(test.inputs()[: t + 1, : test.n_s])
+def history_beliefs(chain: Chain, test: EfsmDataset, scheme: SymbolScheme) -> FloatArray:
+    """(T, n): row t is P(state at BP t | the symbols of BPs 0..t and the decisions of BPs
+    0..t−1), the filter run once along the whole test run."""
+    observed = scheme.symbols(test.inputs()[:, : test.n_s])
+    out = np.empty((len(test), len(chain.states)))
     belief = chain.condition(np.full(len(chain.states), 1.0 / len(chain.states)),
                              str(observed[0]))
-    for i in range(1, t + 1):
+    out[0] = belief
+    for i in range(1, len(test)):
         belief = chain.condition(chain.advance(belief, test.points[i - 1].a), str(observed[i]))
-    return belief
+        out[i] = belief
+    return out
 
 
 def world_scores(
@@ -169,9 +172,9 @@ def world_scores(
     chain = Chain.of(graph, scheme, outcomes)
     names = sorted(set(chain.symbols.tolist()))
     of_symbol = np.array([[s == name for s in chain.symbols] for name in names], dtype=float)
+    beliefs = history_beliefs(chain, test, scheme)
     row = 0
     for t in starts:
-        start_belief = history_belief(chain, test, t, scheme)
         pred = rollout_programs(model, x[:t], x[t, : test.n_s + 1], programs)
         pred_sym = scheme.symbols(pred[..., : test.n_s])
         state = test.points[t].state
@@ -179,7 +182,7 @@ def world_scores(
             raise ValueError(f"test BP {t} has state {state!r}, which the graph does not know")
         for i, program in enumerate(programs):
             dist = {state: 1.0}
-            belief = start_belief
+            belief = beliefs[t]
             for j, a in enumerate(int(v) for v in program):
                 belief = belief @ chain.step[a]  # mass on unknown pairs is lost, not guessed
                 guess = names[int(np.argmax(of_symbol @ belief))]
