@@ -172,7 +172,8 @@ class FindWall(Behaviour):
     Handing over only for a wall on the right let Braitenberg turn away from a wall met at a
     slant with it on the left; the leg then crossed the room, and which of the two happened
     depended on a few degrees. With a camera, a coloured object near and ahead during the leg
-    is passed on the left by an arc (`_veer`) instead of being met.
+    is passed on the left by an arc (`_veer`) instead of being met; anything the IR sensors
+    see ahead or close on the right is handed to the wall follower first, arc or not.
 
     A small post on the right looks like a wall to the IR sensors, and following it goes round
     and round. So while following, the heading from the encoders is watched: a full clockwise
@@ -233,11 +234,12 @@ class FindWall(Behaviour):
                 return _spin(self.model, self.turn_rate)
             self._phase = "braitenberg"
         if self._phase == "braitenberg":
-            if (veer := self._veer(obs)) is not None:
-                return veer
             gap = self.ir.right_clearance(obs.proximity)
             ahead = self.ir.nearest_ahead(obs.proximity)
             if (gap is None or gap > self.catch) and ahead is None:
+                # The arc is open loop: only where the IR sensors see nothing to hand over.
+                if (veer := self._veer(obs)) is not None:
+                    return veer
                 return self.braitenberg.step(obs)
             self._phase = "wall-follow"
             self._trail.clear()

@@ -241,6 +241,17 @@ async def test_find_wall_passes_an_object_its_leg_aims_at() -> None:
     assert world.collisions == 0
 
 
+async def test_find_wall_hands_an_object_close_ahead_to_the_wall_follower() -> None:
+    """From (400, 700) facing west the turn leaves the blue post (400, 780) 25 mm ahead of the
+    body, near and ahead in the frame as well. The arc that passes far objects is open loop
+    and used to win over the IR sensors here; the wall follower, which sees the post, must."""
+    world, track, _ = await drive("efsm", "find-wall", 300, 0, (400.0, 700.0, math.pi),
+                                  camera=True)
+    turned = max(i for i, phase in enumerate(track.phases) if phase == "turn-right")
+    assert track.phases[turned + 1] == "wall-follow", track.phases[turned:turned + 5]
+    assert world.collisions == 0
+
+
 @pytest.mark.parametrize("seed", range(8))
 async def test_find_wall_turns_ninety_degrees_whatever_the_wheels_slip(seed: int) -> None:
     """The turn stops on the encoders' heading. At full rate one step turns ~4.3° (5 speed
