@@ -41,7 +41,7 @@ class ScaleSize:
     #: 0.84 against 0.99 / 0.94 / 0.87, N = 3 0.96 / 0.95 / 0.92 against 0.97 / 0.93 / 0.88;
     #: 64 units were no better at N = 10 (bench/RESULTS.md, issue 15, round 6)
     hidden: int = 32
-    gru_iterations: int = 2000  # the GRU baseline (`fit_baselines`' default)
+    gru_iterations: int = 2000  # the GRU baseline (`fit_baselines`' default; its size: `hidden`'s)
     test_bps: int = 60  # the held-out run
     horizon: int = 10  # evaluation
     goals: int = 60  # planning cases asked for: starts × goal symbols
@@ -139,7 +139,7 @@ async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
                            seed + 1, size.horizon, size.test_bps, warmup=size.warmup)
     clock.lap("test_runs")
     on_stage(f"{stem}: baselines (lookup, GRU {size.gru_iterations} iterations, CSCG)")
-    baselines = fit_baselines(train_data, gru_iterations=size.gru_iterations)
+    baselines = fit_baselines(train_data, size.hidden, gru_iterations=size.gru_iterations)
     clock.lap("baselines")
     on_stage(f"{stem}: scoring to horizon {size.horizon}")
     ev = scored(model, train_data, runs, size.horizon, size.warmup, baselines=baselines)

@@ -5,10 +5,11 @@ import pytest
 import torch
 
 from controller.efsm.data.dataset import DatasetMeta
+from controller.efsm.evaluation.report import fit_baselines
 from controller.efsm.models.elman import _tanh_recurrence
 from controller.efsm.models.forecaster import all_programs, rollout_programs
 from controller.efsm.models.modelfile import ModelFileError, load_model, save_model
-from controller.efsm.models.train import make_model
+from controller.efsm.models.train import make_model, matched_gru_hidden
 from controller.efsm.truth.graph import chapter_graph
 
 HISTORY = chapter_graph().walk(9, np.random.default_rng(5), noise_s=0.05).inputs()
@@ -94,3 +95,27 @@ def test_elman_sequence_records_no_gradients() -> None:
     assert not out.requires_grad
     with pytest.raises(RuntimeError):
         out.sum().backward()  # type: ignore[no-untyped-call]
+
+
+def _weights(kind: str, n_s: int, hidden: int) -> int:
+    return sum(p.numel() for p in make_model(kind, n_s, hidden, 0).parameters())
+
+
+@pytest.mark.parametrize(("n_s", "elman_hidden"), [(3, 8), (3, 32), (10, 32)])
+def test_the_gru_baseline_has_the_elman_networks_capacity(n_s: int, elman_hidden: int) -> None:
+    """Same width would give a GRU three gates' weights; the baseline matches weight counts."""
+    h = matched_gru_hidden(n_s, elman_hidden)
+    target = _weights("elman", n_s, elman_hidden)
+    for other in (h - 1, h + 1):
+        assert abs(_weights("gru", n_s, h) - target) <= abs(_weights("gru", n_s, other) - target)
+    assert abs(_weights("gru", n_s, h) - target) <= 0.1 * target
+    if elman_hidden == 8 and n_s == 3:
+        assert h == 4  # the chapter-sized pair the demo has always used (152 against 148)
+
+
+def test_fit_baselines_sizes_the_gru_after_the_network_it_is_set_beside() -> None:
+    data = chapter_graph().walk(40, np.random.default_rng(1), noise_s=0.05)
+    small = fit_baselines(data, 8, gru_iterations=2)
+    large = fit_baselines(data, 32, gru_iterations=2)
+    assert small.gru.config.hidden == 4
+    assert large.gru.config.hidden == matched_gru_hidden(data.n_s, 32) > 4

@@ -28,7 +28,7 @@ from controller.efsm.models.cscg import Cscg, CscgConfig
 from controller.efsm.models.elman import ElmanNet
 from controller.efsm.models.gru import GruNet
 from controller.efsm.models.lookup import LookupTable
-from controller.efsm.models.train import TrainConfig, make_model, train
+from controller.efsm.models.train import TrainConfig, make_model, matched_gru_hidden, train
 from controller.efsm.truth.graph import EfsmGraph
 
 
@@ -43,14 +43,19 @@ class Baselines:
     cscg_seconds: float
 
 
-def fit_baselines(train_data: EfsmDataset, gru_hidden: int = 4, gru_iterations: int = 2000,
+def fit_baselines(train_data: EfsmDataset, elman_hidden: int = 8, gru_iterations: int = 2000,
                   lookup_order: int = 2, seed: int = 0, progress: bool = False) -> Baselines:
     """The GRU (`gru_iterations`), the lookup table and the CSCG on `train_data`.
 
-    The GRU gets fewer iterations than the Elman network by default: PyTorch's CPU GRU
-    costs ~8 ms per iteration here, and it converges faster."""
+    The GRU has as many weights as an Elman network of `elman_hidden` units, the model it is
+    set beside (`matched_gru_hidden`): a 4-unit GRU beside 32 Elman units lost the context
+    by horizon 3 (N = 10: 0.69 / 0.24 at h1 / h5), a 16-unit one on the same data scored
+    0.95 / 0.76, as the network did (bench/RESULTS.md, issue 15, round 7). It gets fewer
+    iterations than the Elman network by default: PyTorch's CPU GRU costs ~8 ms per
+    iteration here, and it converges faster."""
     scheme = SymbolScheme.from_meta(train_data.meta)
-    gru = make_model("gru", train_data.n_s, gru_hidden, seed)
+    gru = make_model("gru", train_data.n_s, matched_gru_hidden(train_data.n_s, elman_hidden),
+                     seed)
     assert isinstance(gru, GruNet)
     gru_fit = train(gru, train_data, TrainConfig(iterations=gru_iterations, seed=seed), progress)
     lookup = LookupTable(scheme, lookup_order).fit(train_data)
@@ -61,7 +66,7 @@ def fit_baselines(train_data: EfsmDataset, gru_hidden: int = 4, gru_iterations: 
 
 def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
                       test_data: EfsmDataset, truth: GroundTruth, horizon: int = 5,
-                      warmup: int = 3, gru_hidden: int = 4, gru_iterations: int = 2000,
+                      warmup: int = 3, gru_iterations: int = 2000,
                       lookup_order: int = 2, seed: int = 0, progress: bool = False,
                       graph: EfsmGraph | None = None, locate: Locator | None = None,
                       baselines: Baselines | None = None, max_rows: int = DEFAULT_MAX_ROWS,
@@ -78,13 +83,14 @@ def evaluation_report(model: ElmanNet | GruNet, train_data: EfsmDataset,
     distributions the runs saw, the model's expected scores under them and the ceiling of a
     predictor that knows the state); `locate` names training BPs as the graph's states
     (default: by their recorded names). `baselines` fitted beforehand (`fit_baselines`, e.g.
-    in another process), else fitted here with `gru_hidden`, `gru_iterations`,
-    `lookup_order` and `seed`.
+    in another process), else fitted here with `gru_iterations`, `lookup_order` and `seed`,
+    the GRU as large as `model` (an Elman network's units; else as an 8-unit one).
     """
     scheme = SymbolScheme.from_meta(train_data.meta)
     rows = choose_rows(list(range(warmup, len(test_data))), horizon, max_rows, sample_seed)
     starts, programs = rows.starts, rows.programs
-    fitted = baselines or fit_baselines(train_data, gru_hidden, gru_iterations, lookup_order,
+    elman_hidden = model.config.hidden if isinstance(model, ElmanNet) else 8
+    fitted = baselines or fit_baselines(train_data, elman_hidden, gru_iterations, lookup_order,
                                         seed, progress)
     gru, lookup, cscg = fitted.gru, fitted.lookup, fitted.cscg
 

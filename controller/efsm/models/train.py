@@ -167,6 +167,18 @@ def make_model(kind: str, n_s: int, hidden: int, seed: int) -> ElmanNet | GruNet
     raise ValueError(f"model kind {kind!r}: expected 'elman' or 'gru'")
 
 
+def matched_gru_hidden(n_s: int, elman_hidden: int) -> int:
+    """The GRU size whose weight count is nearest an Elman network's of `elman_hidden` units
+    (a tie: the smaller): a baseline of the same capacity. A GRU unit has three gates' weights,
+    so the same width would give it three times the network's (8 Elman units: a 4-unit GRU,
+    152 weights against 148; 32 units: 17, 1,296 against 1,348)."""
+    def weights(kind: str, hidden: int) -> int:
+        return sum(p.numel() for p in make_model(kind, n_s, hidden, 0).parameters())
+
+    target = weights("elman", elman_hidden)
+    return min(range(1, elman_hidden + 1), key=lambda h: (abs(weights("gru", h) - target), h))
+
+
 def windows(x: Tensor, y: Tensor, window: int | None) -> tuple[Tensor, Tensor]:
     """(T, n) pairs → (L, B, n) batches: every window of length L = min(window, T)."""
     if window is None or window >= len(x):
