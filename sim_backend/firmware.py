@@ -89,9 +89,13 @@ class Profile:
     acc: int = 64
 
 
-@dataclass(frozen=True)
+@dataclass
 class FirmwareState:
-    """Everything the firmware remembers; restoring it (with the world) gives the same future."""
+    """Everything the firmware remembers; restoring it (with the world) gives the same future.
+
+    The firmware updates its own state in place (a control step changes it twice, and a new
+    frozen copy each time was a measurable share of the step); `Firmware.snapshot` hands out
+    a copy and `restore` takes one, so a saved state never changes."""
 
     speed_mode: bool = True
     speed_target: tuple[float, float] = (0.0, 0.0)
@@ -155,7 +159,7 @@ class Firmware:
         return self._handlers[cmd.letter](cmd.args)
 
     def _a(self, args: tuple[Any, ...]) -> bytes:
-        self.state = replace(self.state, speed_gains=(args[0], args[1], args[2]))
+        self.state.speed_gains = (args[0], args[1], args[2])
         return encode_reply("A")
 
     def _b(self, args: tuple[Any, ...]) -> bytes:
@@ -164,8 +168,9 @@ class Firmware:
     def _c(self, args: tuple[Any, ...]) -> bytes:
         start = self.state.command_speed if not self.state.speed_mode else tuple(
             float(v) for v in self.world.measured_speed())
-        self.state = replace(self.state, speed_mode=False, position_target=(args[0], args[1]),
-                             command_speed=(start[0], start[1]), held=(False, False))
+        st = self.state
+        st.speed_mode, st.position_target = False, (args[0], args[1])
+        st.command_speed, st.held = (start[0], start[1]), (False, False)
         return encode_reply("C")
 
     def _d(self, args: tuple[Any, ...]) -> bytes:
@@ -176,7 +181,7 @@ class Firmware:
         return encode_reply("E", *self.world.measured_speed())
 
     def _f(self, args: tuple[Any, ...]) -> bytes:
-        self.state = replace(self.state, position_gains=(args[0], args[1], args[2]))
+        self.state.position_gains = (args[0], args[1], args[2])
         return encode_reply("F")
 
     def _g(self, args: tuple[Any, ...]) -> bytes:
@@ -192,7 +197,7 @@ class Firmware:
 
     def _j(self, args: tuple[Any, ...]) -> bytes:
         profile = (Profile(args[0], args[1]), Profile(args[2], args[3]))
-        self.state = replace(self.state, profile=profile)
+        self.state.profile = profile
         return encode_reply("J")
 
     def _k(self, args: tuple[Any, ...]) -> bytes:
@@ -213,7 +218,7 @@ class Firmware:
         led, action = args
         leds = list(self.state.leds)
         leds[led] = not leds[led] if action == 2 else bool(action)
-        self.state = replace(self.state, leds=(leds[0], leds[1]))
+        self.state.leds = (leds[0], leds[1])
         return encode_reply("L")
 
     def _n(self, args: tuple[Any, ...]) -> bytes:
@@ -235,7 +240,7 @@ class Firmware:
         data, address = args
         bus = bytearray(self.state.bus)
         bus[address] = data
-        self.state = replace(self.state, bus=bytes(bus))
+        self.state.bus = bytes(bus)
         return encode_reply("W")
 
     def _t(self, args: tuple[Any, ...]) -> bytes:
@@ -243,10 +248,7 @@ class Firmware:
 
     def _speed_mode(self, left: float, right: float) -> None:
         st = self.state
-        # A behaviour repeats its command for many steps: then there is nothing to replace.
-        if not (st.speed_mode and st.speed_target == (left, right) == st.command_speed):
-            self.state = replace(st, speed_mode=True, speed_target=(left, right),
-                                 command_speed=(left, right))
+        st.speed_mode, st.speed_target, st.command_speed = True, (left, right), (left, right)
         self.world.set_wheel_speeds(left, right)
 
     def _sensor(self, key: str, read: Any) -> tuple[int, ...]:
@@ -277,9 +279,7 @@ class Firmware:
         else:
             for _ in range(ticks):
                 self._tick()
-        residual = max(0.0, pending - ticks * TICK_S)
-        if residual != self.state.residual_s:  # often not: 0 after a period of whole ticks
-            self.state = replace(self.state, residual_s=residual)
+        self.state.residual_s = max(0.0, pending - ticks * TICK_S)
         return ticks
 
     def _tick(self) -> None:
@@ -312,8 +312,7 @@ class Firmware:
             speed += min(acc, max(-acc, desired - speed))
             speeds.append(speed)
             held.append(False)
-        self.state = replace(self.state, command_speed=(speeds[0], speeds[1]),
-                             held=(held[0], held[1]))
+        self.state.command_speed, self.state.held = (speeds[0], speeds[1]), (held[0], held[1])
         self.world.set_wheel_speeds(speeds[0], speeds[1])
 
     # --- save and restore ----------------------------------------------------------------
