@@ -20,8 +20,8 @@ from typing import Any
 import pytest
 import serial
 
-from sim_backend.emulator import Channel
 from sim_backend.flooder import Flooder
+from sim_backend.links import Channel
 from tests.emulator.inprocess import InProcess
 
 Start = Callable[..., Any]  # the `emulator` fixture (tests/conftest.py)

@@ -12,9 +12,9 @@ import serial
 
 from protocol import RobotSession
 from sim_backend.arena import load_arena
-from sim_backend.emulator import TURN_LINES
 from sim_backend.faults import FaultInjector, fault_rng, parse_faults
 from sim_backend.firmware import TICK_S, Firmware, firmware_rng
+from sim_backend.links import TURN_LINES
 from sim_backend.world import World
 from tests.emulator.inprocess import InProcess
 

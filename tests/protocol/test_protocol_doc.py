@@ -61,12 +61,12 @@ def test_every_command_is_documented_once() -> None:
 
 def test_the_quoted_limits_are_the_code_s() -> None:
     from drivers.serial import BITS_PER_CHAR
-    from sim_backend import emulator
+    from sim_backend import links
 
     text = DOC.read_text()
     assert f"more than {MAX_LINE} characters" in text
     assert f"{BITS_PER_CHAR} bit times" in text
-    assert f"{emulator.MAX_BACKLOG // 1024} KiB" in text
-    assert f"{emulator.OUTPUT_HIGH // 1024} KiB" in text
-    assert f"{emulator.INPUT_HIGH // 1024} KiB" in text
-    assert f"{emulator.TURN_LINES} lines" in text
+    assert f"{links.MAX_BACKLOG // 1024} KiB" in text
+    assert f"{links.OUTPUT_HIGH // 1024} KiB" in text
+    assert f"{links.INPUT_HIGH // 1024} KiB" in text
+    assert f"{links.TURN_LINES} lines" in text
