@@ -76,11 +76,21 @@ def summary_table(numbers: dict[str, Any]) -> Any:
     plan = numbers["plan"]
     reached = "reached" if plan["goal_reached"] else "missed"
     table.add_row("demo plan", f"{plan['program']} {reached}, distance "
-                  f"{_number(plan['distance'])} (optimal {_number(plan['optimal_distance'])})")
+                  f"{_number(plan['distance'])}")
+    table.add_row("graph's optimum", _optimum(plan))
     table.add_row("RL collisions /1000", ", ".join(
         f"{name} {_number(m.get('collisions_per_1000'))}" for name, m in numbers["rl"].items()))
     table.add_row("seconds", f"{numbers['seconds']:g}")
     return table
+
+
+def _optimum(plan: dict[str, Any]) -> str:
+    """The graph's optimum, and whether the plan is its program (the graph keeps one sample of
+    each arc's distance, so the same program can execute longer or shorter than it)."""
+    best = plan.get("optimal_program")
+    by = "" if best is None else " by the same program" if best == plan["program"] \
+        else f" by {best}"
+    return f"{_number(plan['optimal_distance'])}{by}"
 
 
 def _number(value: object) -> str:

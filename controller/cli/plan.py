@@ -59,5 +59,6 @@ def plan_cmd(
             typer.echo(f"  executed {step['decision']} → {step['symbol']:>2} "
                        f"d={step['d']:.3f}{flag}")
         typer.echo(f"goal reached: {out['goal_reached']}, distance {out['distance']:.3f}"
-                   f" (optimal {out['optimal_distance']}), {out['replans']} re-plans "
+                   f" (optimal {out['optimal_distance']} by {out['optimal_program']}), "
+                   f"{out['replans']} re-plans "
                    f"({out['reason']})")

@@ -198,7 +198,7 @@ async def demo_pipeline(out: Path, seed: int, goal_text: str, size: DemoSize,
             "planning": {k: {"success_rate": v["success_rate"], "median_ratio": v["median_ratio"],
                              "cases": v["cases"]} for k, v in quality.items()},
             "plan": {k: demo_run[k] for k in ("program", "goal_reached", "distance",
-                                               "optimal_distance")},
+                                               "optimal_distance", "optimal_program")},
             "exploration": explored.exploration, "via_serial": serial_speed is not None,
             "rl": rl_numbers, "parallel": pool is not None, "stage_seconds": stages.seconds,
             "files": files}
@@ -229,7 +229,9 @@ async def execute_once(held: Any, graph: Any, model: Any, scheme: SymbolScheme,
     best = optimal(graph, state, goal.symbol)
     draw_path(arena, poses, png, marks, title=f"plan to {goal.symbol} from {state}: "
               f"{run.program}, reached={run.goal_reached}")
-    return {**run.as_dict(), "start_state": state, "optimal_distance": best}
+    return {**run.as_dict(), "start_state": state,
+            "optimal_distance": None if best is None else best[0],
+            "optimal_program": None if best is None else best[1]}
 
 
 class PoseTrail:

@@ -64,7 +64,8 @@ async def plan_run(model: Forecaster, scheme: SymbolScheme, agent: BranchingAgen
             await truth.explore_from_here()
         best = optimal(truth.graph(), state, goal.symbol)
         out["start_state"] = state
-    out["optimal_distance"] = best
+    out["optimal_distance"] = None if best is None else best[0]
+    out["optimal_program"] = None if best is None else best[1]
     planner: Planner = plan_pruned
     on_bp = None
     if live is not None and panel is not None:

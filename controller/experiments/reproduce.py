@@ -130,6 +130,7 @@ async def efsm_mode(regime: str, seed: int, budget: Budget, folder: Path) -> dic
         plan = plan_pruned(model, blank, current, goal, budget.horizon)
         truth.load(at_first)
         run = await execute(truth.agent, model, blank, first, goal, budget.horizon)
+        best = optimal(graph, start, GOAL)
     say(f"held-out run: {budget.test_bps} branching points")
     held = sim_truth(ARENA, seed + 100)
     if regime == "chapter":
@@ -162,9 +163,8 @@ async def efsm_mode(regime: str, seed: int, budget: Budget, folder: Path) -> dic
         "plan": {"program": list(plan.program) if plan else [],
                  "executed": [s["decision"] for s in run.executed],
                  "goal_reached": run.goal_reached, "distance": run.distance,
-                 "optimal_distance": optimal(graph, start, GOAL),
-                 "optimal_program": (graph.shortest(start, lambda s: graph.symbol(s) == GOAL)
-                                     or (None, None))[1]},
+                 "optimal_distance": best[0] if best else None,
+                 "optimal_program": best[1] if best else None},
         "situatedness": situated["resituated_after"],
         "graph_states": len(graph.outputs),
         "figures": [str(folder / "fig12.png"), str(folder / "fig13.png")],

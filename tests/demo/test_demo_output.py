@@ -21,7 +21,8 @@ NUMBERS: dict[str, Any] = {
     "baselines": {}, "situatedness": 2,
     "planning": {"elman": {"success_rate": 0.95, "median_ratio": 1.0, "cases": 40},
                  "lookup": {"success_rate": 0.6, "median_ratio": 1.25, "cases": 40}},
-    "plan": {"program": [1, 0], "goal_reached": True, "distance": 0.5, "optimal_distance": 0.4},
+    "plan": {"program": [1, 0], "goal_reached": True, "distance": 0.5, "optimal_distance": 0.4,
+             "optimal_program": [0, 1, 1]},
     "exploration": {"seconds": 60.2, "control_steps": 9000, "missed_deadlines": 0,
                     "repeated_frames": 0, "speed": None},
     "via_serial": False,
@@ -47,11 +48,29 @@ def test_the_demo_ends_with_a_short_table(fixed_numbers: None, tmp_path: Path) -
     assert len(text.splitlines()) < 25 and "{" not in text  # not the JSON
     for row in ("101 BPs (97 after preprocessing)", "h1 0.98", "h2 0.87", "elman 0.95",
                 "lookup 0.60", "lookup 1.25 (median)",
-                "[1, 0] reached, distance 0.5 (optimal 0.4)", "learned 1.5", "160.4",
+                "[1, 0] reached, distance 0.5", "0.4 by [0, 1, 1]", "learned 1.5", "160.4",
                 "20 of 22 (state, decision) pairs, 0.98 covered"):
         assert row in text, row
     assert "link latency" not in text  # in process there is no link
     assert text.splitlines()[-1].startswith(f"report written to {tmp_path / 'rep'}/")
+
+
+def test_a_plan_that_is_the_optimal_program_says_so(monkeypatch: pytest.MonkeyPatch,
+                                                     tmp_path: Path) -> None:
+    """Executed longer than the graph's optimum by the optimum's own program: the graph keeps
+    one sample of each arc's distance, so the table must not read as a worse plan."""
+    numbers = json.loads(json.dumps(NUMBERS))
+    numbers["plan"].update(program=[1, 1, 0], distance=0.94, optimal_distance=0.72,
+                           optimal_program=[1, 1, 0])
+
+    async def run_demo(out: Path, *args: object, **kwargs: object) -> dict[str, Any]:
+        return numbers
+
+    monkeypatch.setattr(demo, "run_demo", run_demo)
+    result = CliRunner().invoke(app, ["demo", "--out", str(tmp_path / "rep")])
+    assert result.exit_code == 0, result.output
+    assert "[1, 1, 0] reached, distance 0.94" in result.stdout
+    assert "0.72 by the same program" in result.stdout
 
 
 def test_json_prints_the_summary_without_the_file_list(fixed_numbers: None,

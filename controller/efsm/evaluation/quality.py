@@ -25,9 +25,11 @@ def goal_symbols(graph: EfsmGraph) -> list[str]:
                    if not graph.symbol(s).endswith("o") and graph.symbol(s) != "E"})
 
 
-def optimal(graph: EfsmGraph, state: str, symbol: str) -> float | None:
-    found = graph.shortest(state, lambda s: graph.symbol(s) == symbol)
-    return None if found is None else found[0]
+def optimal(graph: EfsmGraph, state: str, symbol: str) -> tuple[float, list[int]] | None:
+    """The least distance to a state of `symbol` on the graph, and its program. The graph
+    keeps one sample of each arc's distance, so an execution of this very program may come
+    out longer or shorter than its optimum."""
+    return graph.shortest(state, lambda s: graph.symbol(s) == symbol)
 
 
 async def planning_quality(truth: SimGroundTruth, model: Forecaster, data: EfsmDataset,
@@ -45,9 +47,10 @@ async def planning_quality(truth: SimGroundTruth, model: Forecaster, data: EfsmD
             if state is None:
                 raise ValueError(f"BP {t} carries no true state: not a simulated run")
             for symbol in goals:
-                best = optimal(graph, state, symbol)
-                if best is None:
+                found = optimal(graph, state, symbol)
+                if found is None:
                     continue
+                best = found[0]
                 truth.load(saved[t])
                 last = truth.agent.state.last
                 assert last is not None
