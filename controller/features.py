@@ -2,27 +2,31 @@
 
 - proximity normalised to [0, 1] (0 = nothing seen, 1 = touching), `normalise_proximity`;
 - odometry from the wheel encoders through the `RobotModel` (mm, rad), robust to int32 wrap;
-- the one pixel classifier (`colour_mask`, rule in `ColourThreshold`), used by the camera
-  features below, by the RL colour sectors (`controller/rl/sensing.py`) and by the simulator's
-  camera calibration test (`tests/sim/test_world_camera.py`);
-- camera features: per colour (red, green, blue) the pixel count after thresholding, its
-  fraction of the frame (the chapter's colour "intensity", in [0, 1]) and its centroid;
+- the one pixel classifier (`colour_mask`, rules in `ColourThreshold` and `HueThreshold`),
+  used by the camera features below, by the RL colour sectors (`controller/rl/sensing.py`) and
+  by the simulator's camera calibration tests (`tests/sim/test_world_camera.py`);
+- camera features: per configured colour (`FeatureConfig.colours`; by default red, green,
+  blue) the pixel count after thresholding, its fraction of the frame (the chapter's colour
+  "intensity", in [0, 1]) and its centroid;
 - `Observation`, the one record of a control step that behaviours, the loop and RL all use.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from drivers.base import Frame
+from protocol.palette import PALETTE_NAMES, landmark_colour
 from protocol.robot_model import RobotModel
 
+#: the default configuration's colours, each told apart by channel dominance
 COLOURS: tuple[str, ...] = ("red", "green", "blue")
 _CHANNEL = {"red": 0, "green": 1, "blue": 2}
 MAX_READING = 1023  # proximity, docs/protocol.md
@@ -30,7 +34,8 @@ FloatArray = npt.NDArray[np.float64]
 
 
 class ColourThreshold(BaseModel):
-    """The pixel classifier's rule: a pixel is of colour c when its channel c
+    """The channel-dominance rule (red, green and blue only): a pixel is of colour c when its
+    channel c
 
     - is at least `min_level`,
     - exceeds each of the two other channels by at least `margin` (integer difference), and
@@ -38,7 +43,8 @@ class ColourThreshold(BaseModel):
       colour sectors' rule, `RLConfig.red_min` / `red_ratio`).
 
     The defaults are the controller's (camera features, EFSM branching points); RL uses
-    `min_level=100, margin=0, ratio=1.6`.
+    `min_level=100, margin=0, ratio=1.6`. Red by this rule also takes orange, and green lime:
+    a configuration of more colours than these three uses `HueThreshold` for all of them.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -47,14 +53,103 @@ class ColourThreshold(BaseModel):
     ratio: float = Field(default=0.0, ge=0.0, allow_inf_nan=False)
 
 
-class FeatureConfig(BaseModel):
-    """Parameters of feature extraction; tune them for a real camera and lighting."""
+class HueThreshold(BaseModel):
+    """The hue rule: a pixel (r, g, b) is of the colour when
+
+    - its value max(r, g, b) is at least `min_level`,
+    - its chroma C = max − min is at least `margin` (≥ 1: a grey has no hue), and
+    - its hue is within `half_width` degrees of `hue` (either side, round the circle).
+
+    In integers, exactly: the hue is H = N / C degrees with N = 60·(g − b) when red is the
+    largest channel, 60·(b − r) + 120·C when green is, 60·(r − g) + 240·C otherwise (at a tie
+    either formula gives the same hue), so the test is |N − hue·C| ≤ half_width·C after
+    adding or subtracting 360·C to bring the difference within ±180·C. No division, no
+    rounding: numpy and the compiled pass agree bit for bit. `hue_rule` gives a palette
+    colour's rule (`protocol.palette`: hues at least 27° apart, so ±12° windows never overlap).
+    """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    thresholds: dict[str, ColourThreshold] = Field(
-        default_factory=lambda: {c: ColourThreshold() for c in COLOURS})
+    hue: int = Field(ge=0, le=359)
+    half_width: int = Field(default=12, ge=1, le=90)
+    min_level: int = Field(default=90, ge=0, le=255)
+    margin: int = Field(default=80, ge=1, le=255)
+
+
+Rule = ColourThreshold | HueThreshold
+
+
+def hue_rule(colour: str) -> HueThreshold:
+    """The default hue rule of a palette colour (`protocol.palette`); `ValueError` otherwise."""
+    return HueThreshold(hue=landmark_colour(colour).hue)
+
+
+def _default_rules(colours: Sequence[str]) -> dict[str, Rule]:
+    """Dominance for a configuration of red, green and blue only (the controller's default);
+    hue for every colour otherwise, so that no two classes overlap."""
+    if set(colours) <= set(COLOURS):
+        return {c: ColourThreshold() for c in colours}
+    return {c: hue_rule(c) for c in colours if c in PALETTE_NAMES}
+
+
+class FeatureConfig(BaseModel):
+    """Parameters of feature extraction; tune them for a real camera and lighting.
+
+    `colours` are the classes, in the order of `CameraFeatures.blobs` and of `intensities()`
+    (an EFSM dataset's channels), each a palette colour (`protocol.palette`); `thresholds`
+    their rules. A colour without a rule gets the default: dominance (`ColourThreshold()`)
+    when the colours are among red, green and blue, else its palette hue (`hue_rule`).
+    `FeatureConfig()` is red, green and blue by dominance; `for_colours` orders a set of
+    palette colours by hue."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    colours: tuple[str, ...] = Field(default=COLOURS, min_length=1)
+    thresholds: dict[str, Rule] = Field(default_factory=lambda: _default_rules(COLOURS))
     #: readings at or below this count as nothing seen (the IR noise floor).
     proximity_floor: int = Field(default=0, ge=0, lt=MAX_READING)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_rules(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or not isinstance(data.get("colours", COLOURS),
+                                                        (tuple, list)):
+            return data
+        given = data.get("thresholds", {})
+        if not isinstance(given, dict):
+            return data
+        return {**data, "thresholds": {**_default_rules(data.get("colours", COLOURS)),
+                                       **given}}
+
+    @model_validator(mode="after")
+    def _known_colours(self) -> FeatureConfig:
+        for c in self.colours:
+            if c not in PALETTE_NAMES:
+                raise ValueError(f"colours: unknown colour {c!r}; known: "
+                                 f"{', '.join(PALETTE_NAMES)}")
+        if len(set(self.colours)) != len(self.colours):
+            raise ValueError(f"colours: {list(self.colours)} names a colour twice")
+        extra = [c for c in self.thresholds if c not in self.colours]
+        if extra:
+            raise ValueError(f"thresholds: {extra} not among colours {list(self.colours)}")
+        for c, rule in self.thresholds.items():
+            if isinstance(rule, ColourThreshold) and c not in _CHANNEL:
+                raise ValueError(f"thresholds.{c}: the dominance rule is for "
+                                 f"{', '.join(COLOURS)} only; give {c} a hue rule")
+        return self
+
+    @classmethod
+    def for_colours(cls, colours: Iterable[str]) -> FeatureConfig:
+        """The default rules for these palette colours, ordered by hue (palette order)."""
+        wanted = set(colours)
+        for c in wanted:
+            landmark_colour(c)  # a clear error for an unknown name
+        return cls(colours=tuple(c for c in PALETTE_NAMES if c in wanted))
+
+    def rule(self, colour: str) -> Rule:
+        return self.thresholds[colour]
+
+
+#: every palette colour by its hue rule: what tells an arena's landmark colours apart
+PALETTE_CONFIG = FeatureConfig.for_colours(PALETTE_NAMES)
 
 
 @dataclass(frozen=True)
@@ -70,17 +165,22 @@ class ColourBlob:
 
 @dataclass(frozen=True)
 class CameraFeatures:
-    blobs: dict[str, ColourBlob]
+    blobs: dict[str, ColourBlob]  # one per configured colour, in `FeatureConfig.colours` order
     width: int
     height: int
 
-    def intensities(self) -> tuple[float, float, float]:
-        """(red, green, blue) fractions of the frame, each in [0, 1]."""
-        return tuple(self.blobs[c].fraction for c in COLOURS)  # type: ignore[return-value]
+    @property
+    def colours(self) -> tuple[str, ...]:
+        """The configured colours, in order."""
+        return tuple(self.blobs)
+
+    def intensities(self) -> tuple[float, ...]:
+        """Each colour's fraction of the frame, in [0, 1], in `colours` order."""
+        return tuple(b.fraction for b in self.blobs.values())
 
     def dominant(self, exclude: frozenset[str] = frozenset()) -> str | None:
         """The colour with most pixels (ignoring `exclude`), None when none has any."""
-        best = max((c for c in COLOURS if c not in exclude),
+        best = max((c for c in self.blobs if c not in exclude),
                    key=lambda c: self.blobs[c].count, default=None)
         return best if best is not None and self.blobs[best].count > 0 else None
 
@@ -92,12 +192,17 @@ def check_frame(frame: Frame) -> None:
                          f"{frame.shape} dtype {frame.dtype}")
 
 
-def colour_mask(frame: Frame, colour: str, threshold: ColourThreshold) -> npt.NDArray[np.bool_]:
-    """The pixels of `frame` (H×W×3 uint8 RGB) that `threshold` classifies as `colour`
-    (red, green or blue): the project's one pixel classifier."""
+def colour_mask(frame: Frame, colour: str, threshold: Rule) -> npt.NDArray[np.bool_]:
+    """The pixels of `frame` (H×W×3 uint8 RGB) that `threshold` classifies as `colour`: the
+    project's one pixel classifier. A dominance rule needs red, green or blue; a hue rule
+    carries its hue, and `colour` must be a palette colour."""
     check_frame(frame)
+    if isinstance(threshold, HueThreshold):
+        landmark_colour(colour)
+        return _hue_mask(frame, threshold)
     if colour not in _CHANNEL:
-        raise ValueError(f"colour must be one of {', '.join(COLOURS)}, got {colour!r}")
+        raise ValueError(f"colour must be one of {', '.join(COLOURS)} for the dominance rule, "
+                         f"got {colour!r}")
     ch = _CHANNEL[colour]
     own = frame[..., ch]
     others = np.maximum(frame[..., (ch + 1) % 3], frame[..., (ch + 2) % 3])
@@ -110,21 +215,47 @@ def colour_mask(frame: Frame, colour: str, threshold: ColourThreshold) -> npt.ND
     return mask
 
 
+def _hue_mask(frame: Frame, rule: HueThreshold) -> npt.NDArray[np.bool_]:
+    """`HueThreshold`'s test in int32 numpy (|N| ≤ 420·255: no overflow)."""
+    px = frame.astype(np.int32)
+    r, g, b = px[..., 0], px[..., 1], px[..., 2]
+    top, low = px.max(axis=-1), px.min(axis=-1)
+    chroma = top - low
+    num = np.where(top == r, 60 * (g - b),
+                   np.where(top == g, 60 * (b - r) + 120 * chroma, 60 * (r - g) + 240 * chroma))
+    d = num - rule.hue * chroma
+    d = np.where(d > 180 * chroma, d - 360 * chroma, d)
+    d = np.where(d < -180 * chroma, d + 360 * chroma, d)
+    mask: npt.NDArray[np.bool_] = (top >= rule.min_level) & (chroma >= rule.margin) & (
+        np.abs(d) <= rule.half_width * chroma)
+    return mask
+
+
 def extract_features(frame: Frame, config: FeatureConfig | None = None) -> CameraFeatures:
     """Classify an H×W×3 uint8 RGB frame's pixels (`colour_mask`) into per-colour blobs, in
-    one compiled pass (`controller.pixels`) when every colour's rule is the integer one."""
+    one compiled pass (`controller.pixels`) when every colour's rule is an integer dominance
+    rule, or when every one is a hue rule."""
     check_frame(frame)
     cfg = config or FeatureConfig()
-    rules = _integer_rules(cfg)
-    if rules is None:
+    plan = _plan(cfg)
+    if plan is None:
         return extract_features_reference(frame, cfg)
-    from controller.pixels import colour_sums  # numba loads on first use, not on import
+    colours, rows, hue, rules = plan
+    if hue:
+        from controller.pixels import hue_sums  # numba loads on first use, not on import
 
-    sums = np.empty((3, 3), dtype=np.int64)
-    colour_sums(np.ascontiguousarray(frame), rules[0], rules[1], sums)
+        sums = np.empty((len(colours), 3), dtype=np.int64)
+        hue_sums(np.ascontiguousarray(frame), rules[0], rules[1], rules[2], rules[3], sums)
+    else:
+        from controller.pixels import colour_sums
+
+        sums = np.empty((3, 3), dtype=np.int64)
+        colour_sums(np.ascontiguousarray(frame), rules[0], rules[1], sums)
     height, width = frame.shape[:2]
+    table = sums.tolist()
     blobs: dict[str, ColourBlob] = {}
-    for colour, (count, sum_x, sum_y) in zip(COLOURS, sums.tolist(), strict=True):
+    for colour, row in zip(colours, rows, strict=True):
+        count, sum_x, sum_y = table[row]
         if count == 0:
             blobs[colour] = ColourBlob(0, 0.0, 0.0, 0.0)
             continue
@@ -135,36 +266,49 @@ def extract_features(frame: Frame, config: FeatureConfig | None = None) -> Camer
     return CameraFeatures(blobs, width, height)
 
 
-_RULES: dict[int, tuple[FeatureConfig, tuple[npt.NDArray[np.int64], ...] | None]] = {}
+#: colours, the row of each in the compiled pass's sums, whether it is the hue pass, its
+#: arrays (dominance: min levels and margins of red, green, blue; hue: min levels, margins,
+#: hues, half widths, one per colour)
+_Plan = tuple[tuple[str, ...], tuple[int, ...], bool, tuple[npt.NDArray[np.int64], ...]]
+_PLANS: dict[int, tuple[FeatureConfig, _Plan | None]] = {}
 
 
-def _integer_rules(cfg: FeatureConfig) -> tuple[npt.NDArray[np.int64], ...] | None:
-    """(min levels, margins) of red, green, blue for the compiled pass, None if a rule has a
-    ratio; remembered per config object (the loop passes the same one every step)."""
-    known = _RULES.get(id(cfg))
+def _plan(cfg: FeatureConfig) -> _Plan | None:
+    """The compiled pass for `cfg`, None if it has none (a ratio rule, or dominance and hue
+    rules mixed); remembered per config object (the loop passes the same one every step)."""
+    known = _PLANS.get(id(cfg))
     if known is not None and known[0] is cfg:
         return known[1]
-    rules = [cfg.thresholds.get(colour, ColourThreshold()) for colour in COLOURS]
-    arrays = None if any(r.ratio > 0 for r in rules) else (
-        np.array([r.min_level for r in rules], dtype=np.int64),
-        np.array([r.margin for r in rules], dtype=np.int64))
-    if len(_RULES) > 64:  # configs made per call (e.g. the default) must not pile up
-        _RULES.clear()
-    _RULES[id(cfg)] = (cfg, arrays)
-    return arrays
+    rules = [cfg.thresholds[c] for c in cfg.colours]
+    plan: _Plan | None = None
+    if all(isinstance(r, HueThreshold) for r in rules):
+        hues = [r for r in rules if isinstance(r, HueThreshold)]
+        plan = (cfg.colours, tuple(range(len(rules))), True, tuple(
+            np.array(v, dtype=np.int64) for v in (
+                [r.min_level for r in hues], [r.margin for r in hues], [r.hue for r in hues],
+                [r.half_width for r in hues])))
+    elif all(isinstance(r, ColourThreshold) and r.ratio == 0 for r in rules):
+        by_channel = [cfg.thresholds.get(c, ColourThreshold()) for c in COLOURS]
+        plan = (cfg.colours, tuple(_CHANNEL[c] for c in cfg.colours), False, (
+            np.array([r.min_level for r in by_channel], dtype=np.int64),
+            np.array([r.margin for r in by_channel], dtype=np.int64)))
+    if len(_PLANS) > 64:  # configs made per call (e.g. the default) must not pile up
+        _PLANS.clear()
+    _PLANS[id(cfg)] = (cfg, plan)
+    return plan
 
 
 def extract_features_reference(frame: Frame, config: FeatureConfig | None = None
                                ) -> CameraFeatures:
-    """`extract_features` by `colour_mask` in numpy: the reference the compiled pass is held
-    to, bit for bit, and the path of float32 ratio rules."""
+    """`extract_features` by `colour_mask` in numpy: the reference the compiled passes are
+    held to, bit for bit, and the path of float32 ratio rules and of mixed rules."""
     check_frame(frame)
     cfg = config or FeatureConfig()
     height, width = frame.shape[:2]
     ys, xs = np.mgrid[0:height, 0:width]
     blobs: dict[str, ColourBlob] = {}
-    for colour in COLOURS:
-        mask = colour_mask(frame, colour, cfg.thresholds.get(colour, ColourThreshold()))
+    for colour in cfg.colours:
+        mask = colour_mask(frame, colour, cfg.thresholds[colour])
         blobs[colour] = _blob(mask, xs, ys, width, height)
     return CameraFeatures(blobs, width, height)
 

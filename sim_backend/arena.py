@@ -21,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from protocol.datafiles import read_named_json, validation_message
 from protocol.errors import KheperaError
+from protocol.palette import PALETTE
 from protocol.robot_model import PRESETS, RobotModelError, load_robot_model
 
 ARENA_VERSION = 1
@@ -29,11 +30,9 @@ MAX_COORD = 100_000.0  # 100 m in mm: far beyond any table a Khepera drives on
 MAX_SIZE = 10_000.0
 
 RGB = tuple[int, int, int]
+#: the ten landmark colours (`protocol.palette`: red, orange, yellow, …, magenta), then greys
 NAMED_COLOURS: dict[str, RGB] = {
-    "red": (220, 30, 30),
-    "green": (30, 200, 40),
-    "blue": (30, 60, 220),
-    "yellow": (230, 210, 40),
+    **{c.name: c.rgb for c in PALETTE},
     "white": (240, 240, 240),
     "grey": (140, 140, 140),
     "black": (30, 30, 30),

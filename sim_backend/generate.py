@@ -20,8 +20,11 @@ import numpy as np
 
 from sim_backend.arena import ARENA_VERSION, Arena, ArenaError, parse_arena
 
-#: the colours the camera's classifier tells apart (controller.features.COLOURS)
-LANDMARK_COLOURS = ("red", "green", "blue")
+#: the landmark colours (`protocol.palette`) in the order a K-colour arena takes them: the
+#: first K. Red, green and blue first (the camera's default classes, and the arenas K <= 3
+#: always gave); then each next colour as far in hue from those before as the palette allows.
+LANDMARK_COLOURS = ("red", "green", "blue", "yellow", "cyan", "magenta", "orange", "azure",
+                    "violet", "lime")
 INSET_MM = 220.0  # the efsm arena's landmarks stand 220 mm in from their walls
 INSET_JITTER_MM = 30.0
 SPACING_MM = 450.0  # along the wall, between two landmarks
@@ -50,9 +53,9 @@ def generate_arena(landmarks: int, colours: int, rooms: int = 1, seed: int = 0,
         raise ArenaError(f"--landmarks {landmarks}: expected 1..{MAX_LANDMARKS}")
     if not 2 <= colours <= len(LANDMARK_COLOURS):
         raise ArenaError(
-            f"--colours {colours}: expected 2..{len(LANDMARK_COLOURS)} (the camera's "
-            f"classifier tells {', '.join(LANDMARK_COLOURS)} apart, and the agent's "
-            f"find-another needs two)")
+            f"--colours {colours}: expected 2..{len(LANDMARK_COLOURS)} (the landmark "
+            f"palette has {len(LANDMARK_COLOURS)} colours, and the agent's find-another "
+            f"needs two)")
     if colours > landmarks:
         raise ArenaError(f"--colours {colours} is more than --landmarks {landmarks}")
     if not 1 <= rooms <= MAX_ROOMS:

@@ -6,10 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from controller.features import (
+    PALETTE_CONFIG,
     ColourThreshold,
     FeatureConfig,
+    HueThreshold,
     Observation,
     Odometry,
     colour_mask,
@@ -17,6 +20,7 @@ from controller.features import (
     extract_features,
     normalise_proximity,
 )
+from protocol.palette import PALETTE_NAMES, hue_of
 from protocol.robot_model import load_robot_model
 
 
@@ -157,3 +161,67 @@ def test_odometry_rejects_a_corrupted_reading_and_reanchors_after_a_reset() -> N
     assert odo.rejected == 4 and odo.distance_mm == pytest.approx(travelled)
     odo.update((420, 420), now=10.20)
     assert odo.distance_mm == pytest.approx(travelled + 400 * 0.08)
+
+
+def test_the_hue_rule_is_the_hue_of_each_pixel_within_the_window() -> None:
+    """The integer hue test against `hue_of` in floats, for every pixel of a grid through the
+    RGB cube whose hue is not within 1e-6° of a window's edge."""
+    levels = np.arange(0, 256, 5)
+    px = np.stack(np.meshgrid(levels, levels, levels, indexing="ij"), axis=-1).reshape(-1, 3)
+    frame = np.ascontiguousarray(px.reshape(len(levels) ** 2, len(levels), 3).astype(np.uint8))
+    hues = np.array([hue_of((int(r), int(g), int(b))) for r, g, b in px])
+    top, chroma = px.max(axis=1), px.max(axis=1) - px.min(axis=1)
+    for rule in (HueThreshold(hue=0), HueThreshold(hue=231, half_width=30, margin=1),
+                 HueThreshold(hue=350, half_width=20, min_level=0, margin=40)):
+        dev = np.abs((hues - rule.hue + 180.0) % 360.0 - 180.0)
+        want = (top >= rule.min_level) & (chroma >= rule.margin) & (dev <= rule.half_width)
+        got = colour_mask(frame, "red", rule).reshape(-1)
+        clear = np.abs(dev - rule.half_width) > 1e-6
+        assert np.array_equal(got[clear], want[clear])
+        assert got.sum() > 100
+
+
+def test_configurations_of_palette_colours() -> None:
+    assert FeatureConfig().colours == ("red", "green", "blue")
+    assert FeatureConfig().thresholds == {c: ColourThreshold() for c in ("red", "green", "blue")}
+    # a subset of red, green, blue keeps the dominance rule; any other colour: hue for all
+    assert FeatureConfig(colours=("blue", "red")).thresholds == {
+        "blue": ColourThreshold(), "red": ColourThreshold()}
+    four = FeatureConfig.for_colours({"blue", "orange", "red", "green"})
+    assert four.colours == ("red", "orange", "green", "blue")  # hue order
+    assert four.thresholds["red"] == HueThreshold(hue=0)
+    assert four.thresholds["blue"] == HueThreshold(hue=231)
+    assert PALETTE_CONFIG.colours == PALETTE_NAMES
+    frame = grey_frame()
+    frame[0:10, 0:10] = (230, 120, 30)  # orange: red by dominance, orange by hue
+    f = extract_features(frame, four)
+    assert f.colours == four.colours and len(f.intensities()) == 4
+    assert f.dominant() == "orange" and f.blobs["red"].count == 0
+    assert extract_features(frame).dominant() == "red"
+    # a rule given as data (a config file)
+    cfg = FeatureConfig.model_validate({"colours": ["cyan", "magenta"],
+                                        "thresholds": {"cyan": {"hue": 175, "half_width": 20}}})
+    assert cfg.thresholds["cyan"] == HueThreshold(hue=175, half_width=20)
+    assert cfg.thresholds["magenta"] == HueThreshold(hue=320)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"colours": ("red", "teal")}, "unknown colour 'teal'; known: red, orange"),
+    ({"colours": ("red", "red")}, "names a colour twice"),
+    ({"colours": ()}, "at least 1"),
+    ({"thresholds": {"orange": ColourThreshold()}}, r"\['orange'\] not among colours"),
+    ({"colours": ("red", "orange"), "thresholds": {"orange": ColourThreshold()}},
+     "dominance rule is for red, green, blue only"),
+    ({"colours": ("cyan",), "thresholds": {"cyan": {"hue": 400}}}, "hue"),
+    ({"colours": ("cyan",), "thresholds": {"cyan": {"hue": 10, "margin": 0}}}, "margin"),
+])
+def test_bad_configurations_are_named(kwargs: dict[str, object], message: str) -> None:
+    with pytest.raises(ValidationError, match=message):
+        FeatureConfig.model_validate(kwargs)
+
+
+def test_unknown_colours_are_named() -> None:
+    with pytest.raises(ValueError, match="unknown landmark colour 'teal'"):
+        FeatureConfig.for_colours(["red", "teal"])
+    with pytest.raises(ValueError, match="unknown landmark colour 'teal'"):
+        colour_mask(grey_frame(), "teal", HueThreshold(hue=180))

@@ -11,7 +11,14 @@ import itertools
 import numpy as np
 import pytest
 
-from controller.features import COLOURS, FeatureConfig, colour_mask
+from controller.features import (
+    COLOURS,
+    PALETTE_CONFIG,
+    FeatureConfig,
+    colour_mask,
+    extract_features,
+)
+from protocol.palette import BY_NAME, PALETTE_NAMES
 from sim_backend.arena import load_arena
 from sim_backend.camera import OBSERVED_DISTANCE_MM, REACHED_DISTANCE_MM
 from sim_backend.world import World
@@ -101,3 +108,29 @@ def test_noise_level() -> None:
     # two frames of the same view differ by noise of std √2·σ per channel
     assert np.std(a - b) == pytest.approx(np.sqrt(2) * sigma, rel=0.1)
     assert not np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("colour", PALETTE_NAMES)
+def test_every_palette_colour_is_classified_as_itself_and_nothing_else(colour: str) -> None:
+    """Each of the ten landmark colours, ahead at distances from touching to beyond
+    "observed", with the camera's noise on: the hue classifier (`PALETTE_CONFIG`) takes every
+    pixel of the object (those the noiseless camera paints in its colour) as that colour and
+    no pixel as any other colour, so the observed / reached distances are those of red, green
+    and blue; for those three the default dominance rule counts the same pixels."""
+    obj = dict(RED, x=300.0, colour=colour)
+    noisy = World(open_room(objects=[obj]), seed=4)
+    assert noisy.model.camera.noise_sigma > 0
+    model = noisy.model.model_copy(update={"camera": noisy.model.camera.model_copy(
+        update={"noise_sigma": 0.0})})
+    clean = World(open_room(objects=[obj]), model=model, seed=4)
+    for d, dy, theta in [(80.0, 0.0, 0.0), (145.0, 10.0, 0.05), (250.0, -20.0, 0.0),
+                         (340.0, 30.0, 0.1), (500.0, 0.0, -0.1), (800.0, 0.0, 0.0)]:
+        for world in (noisy, clean):
+            world.set_pose(300.0 - d, dy, theta)
+        frame = noisy.camera()
+        truth = int(np.all(clean.camera() == BY_NAME[colour].rgb, axis=-1).sum())
+        assert truth > 10
+        counts = {c: b.count for c, b in extract_features(frame, PALETTE_CONFIG).blobs.items()}
+        assert counts == {c: truth if c == colour else 0 for c in PALETTE_NAMES}, d
+        if colour in COLOURS:
+            assert colour_pixels(frame, colour) == truth
