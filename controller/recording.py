@@ -25,7 +25,6 @@ from typing import IO, Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from controller.features import COLOURS
 from controller.files import check_header, file_header, sniff_format, wrong_kind
 from controller.loop import LoopSummary, StepRecord
 from drivers.base import Frame
@@ -33,6 +32,7 @@ from drivers.replay import ReplayRobot, ReplayStep
 from protocol.datafiles import parse_json, validation_message
 from protocol.errors import KheperaError
 from protocol.files import OutputError, reason
+from protocol.palette import PALETTE_NAMES
 from protocol.robot_model import RobotModel
 
 log = logging.getLogger(__name__)
@@ -260,9 +260,10 @@ def _parse(path: Path, number: int, raw: bytes) -> StepLine | EndLine:
         line = StepLine.model_validate(obj)
     except ValidationError as exc:
         raise RecordingError(validation_message(exc, f"{path}, line {number}")) from None
-    if line.camera is not None and set(line.camera) - set(COLOURS):
+    if line.camera is not None and set(line.camera) - set(PALETTE_NAMES):
         raise RecordingError(f"{path}, line {number}: unknown camera colours "
-                             f"{sorted(set(line.camera) - set(COLOURS))}")
+                             f"{sorted(set(line.camera) - set(PALETTE_NAMES))} (known: "
+                             f"{', '.join(PALETTE_NAMES)})")
     return line
 
 

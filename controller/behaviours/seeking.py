@@ -13,7 +13,8 @@ from collections import deque
 from controller.behaviours.base import STOP, Behaviour, WheelCommand
 from controller.behaviours.ir import IRGeometry
 from controller.behaviours.reactive import Braitenberg, WallFollow, cruise_speed_mm_s
-from controller.features import COLOURS, CameraFeatures, Observation
+from controller.features import CameraFeatures, Observation
+from protocol.palette import PALETTE_NAMES
 from protocol.robot_model import RobotModel
 
 CHAPTER_PIXELS = 80 * 60
@@ -61,8 +62,8 @@ class Approach(Behaviour):
         self.avoid_steps = avoid_steps
         self.avoid_mm = avoid_mm if avoid_mm is not None else 0.5 * model.ir.range_mm
         self.avoid = Braitenberg(model, cruise_mm_s)
-        if colour not in COLOURS:
-            raise ValueError(f"unknown colour {colour!r}; colours: {', '.join(COLOURS)}")
+        if colour not in PALETTE_NAMES:
+            raise ValueError(f"unknown colour {colour!r}; colours: {', '.join(PALETTE_NAMES)}")
         self.colour = colour
         self.cruise = cruise_mm_s if cruise_mm_s is not None else cruise_speed_mm_s(model)
         self.reached, self.gain, self.search = reached, gain_rad_s, search_rad_s
@@ -82,7 +83,12 @@ class Approach(Behaviour):
         return "reached" if self._reached else f"approach-{self.colour}"
 
     def step(self, obs: Observation) -> WheelCommand:
-        blob = _need_camera(obs, self.name).blobs[self.colour]
+        cam = _need_camera(obs, self.name)
+        blob = cam.blobs.get(self.colour)
+        if blob is None:
+            raise ValueError(f"approach-{self.colour}: the camera features have no "
+                             f"{self.colour} (colours: {', '.join(cam.colours)}); configure "
+                             f"the features with it")
         if self._reached or blob.fraction >= self.reached:
             self._reached = True
             return STOP

@@ -17,7 +17,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from controller.experiments.errors import InputError
-from controller.features import COLOURS
 from protocol.files import check_output_path
 
 if TYPE_CHECKING:
@@ -27,6 +26,7 @@ if TYPE_CHECKING:
     from controller.efsm.explore.run import Labeller
     from controller.efsm.models.train import TrainResult
     from controller.efsm.truth.sim import SimGroundTruth
+    from controller.features import FeatureConfig
     from sim_backend.arena import Arena
 
 #: fewest branching points (after preprocessing) any network is trained on: one input-target
@@ -47,15 +47,35 @@ def min_training_points(kind: str, select_horizon: int) -> int:
     return max(MIN_TRAINING_POINTS, int(warmup) + select_horizon + 1)
 
 
-def landmarks(arena: Arena) -> list[tuple[int, str]]:
+def arena_features(arena: Arena) -> FeatureConfig:
+    """The camera's colours in a simulated arena: the landmark palette's colours
+    (`protocol.palette`) its objects are painted in, each object's colour classified by hue
+    (`features.PALETTE_CONFIG`). When they are among red, green and blue (every shipped
+    arena, every generated one of K <= 3), the default `FeatureConfig()` (red, green and
+    blue by dominance: the runs of before the palette); otherwise those colours by hue."""
+    from controller.features import COLOURS, PALETTE_CONFIG, FeatureConfig, extract_features
+
+    painted = set()
+    for o in arena.objects:
+        pixel = np.array([[o.colour]], dtype=np.uint8)
+        painted |= {c for c, b in extract_features(pixel, PALETTE_CONFIG).blobs.items()
+                    if b.count}
+    if painted <= set(COLOURS):
+        return FeatureConfig()
+    return FeatureConfig.for_colours(painted)
+
+
+def landmarks(arena: Arena, features: FeatureConfig | None = None) -> list[tuple[int, str]]:
     """(object id, colour) of each object the branching-point detector can fire on: one whose
-    colour the camera's classifier (`controller.features`) sees as red, green or blue."""
+    colour the camera's classifier (`controller.features`, with `features`, default the
+    arena's `arena_features`) sees as one of its colours."""
     from controller.features import extract_features
 
+    cfg = features if features is not None else arena_features(arena)
     found = []
     for o in arena.objects:
         pixel = np.array([[o.colour]], dtype=np.uint8)
-        seen = [c for c, blob in extract_features(pixel).blobs.items() if blob.count]
+        seen = [c for c, blob in extract_features(pixel, cfg).blobs.items() if blob.count]
         if seen:
             found.append((o.id, seen[0]))
     return found
@@ -64,32 +84,37 @@ def landmarks(arena: Arena) -> list[tuple[int, str]]:
 def sim_truth(arena: str | Arena, seed: int, camera_noise: float | None = None,
               command_delay_s: float = 0.0) -> SimGroundTruth:
     """The simulated robot and camera of the EFSM agent in `arena`, with the simulator's ground
-    truth (true pose, landmarks); `command_delay_s` as `SimRobot`'s. Refuses an arena whose
-    landmarks have fewer than two colours (the agent could never get past its first object)."""
-    from controller.efsm.explore.agent import BranchingAgent
+    truth (true pose, landmarks); `command_delay_s` as `SimRobot`'s. The camera's colours
+    are the arena's (`arena_features`). Refuses an arena whose landmarks have fewer than two
+    colours (the agent could never get past its first object)."""
+    from controller.efsm.explore.agent import AgentConfig, BranchingAgent
     from controller.efsm.truth.sim import Landmark, SimGroundTruth
     from drivers.sim import SimCamera, SimRobot
+    from protocol.palette import PALETTE_NAMES
     from sim_backend.arena import load_arena
     from sim_backend.world import World
 
     spec = load_arena(arena) if isinstance(arena, str) else arena
-    colours = sorted({colour for _, colour in landmarks(spec)})
+    features = arena_features(spec)
+    found = landmarks(spec, features)
+    colours = sorted({colour for _, colour in found})
     if len(colours) < 2:
         # After reaching an object the agent looks for one of another colour ("find-another"):
         # with fewer than two colours that segment could only end in BranchingTimeout.
         raise InputError(
             f"arena {spec.name!r} has coloured objects of {len(colours)} colour(s) "
             f"({', '.join(colours) or 'none'}): the EFSM agent needs objects of at least two "
-            f"of {', '.join(COLOURS)}")
+            f"landmark colours ({', '.join(PALETTE_NAMES)})")
     world = World(spec, seed=seed)
     if camera_noise is not None:
         model = world.model.model_copy(update={"camera": world.model.camera.model_copy(
             update={"noise_sigma": camera_noise})})
         world = World(spec, model=model, seed=seed)
     robot = SimRobot(world, seed=seed, command_delay_s=command_delay_s)
-    marks = [Landmark(o.id, COLOURS[int(np.argmax(o.colour))], o.x, o.y) for o in spec.objects]
-    return SimGroundTruth(BranchingAgent(robot, SimCamera(world)), robot,
-                          lambda: world.pose, marks)
+    where = {o.id: (o.x, o.y) for o in spec.objects}
+    marks = [Landmark(i, colour, *where[i]) for i, colour in found]
+    return SimGroundTruth(BranchingAgent(robot, SimCamera(world), AgentConfig(features=features)),
+                          robot, lambda: world.pose, marks)
 
 
 def robot_agent(port: str, camera: str, speed: float = 1.0) -> BranchingAgent:

@@ -1,7 +1,9 @@
 """Output symbols ("red observed", "green reached", unclear → "E") derived from s.
 
 A sensory vector names a symbol when one channel dominates and its value lies within
-`tolerance` of the 'observed' or the 'reached' level; anything else is unclear ("E").
+`tolerance` of the 'observed' or the 'reached' level; anything else is unclear ("E"). A
+channel's letter is its landmark colour's initial (`protocol.palette`: R, G, B, O for orange,
+…), else its name's first letter; the letters of a scheme must differ, and none be "E".
 """
 
 from __future__ import annotations
@@ -12,9 +14,14 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.efsm.data.dataset import DatasetMeta
+from protocol.palette import BY_NAME
 
 UNCLEAR = "E"
-_SHORT = {"red": "R", "green": "G", "blue": "B"}
+
+
+def _letter(channel: str) -> str:
+    known = BY_NAME.get(channel)
+    return known.initial if known is not None else channel[:1].upper()
 
 
 @dataclass(frozen=True)
@@ -25,6 +32,11 @@ class SymbolScheme:
     tolerance: float = 0.2
 
     def __post_init__(self) -> None:
+        letters = [_letter(c) for c in self.channels]
+        if len(set(letters)) != len(letters) or UNCLEAR in letters:
+            raise ValueError(
+                f"channels {list(self.channels)} give the symbol letters {letters}: they must "
+                f"differ, and none be {UNCLEAR!r} (unclear)")
         if abs(self.reached - self.observed) <= 2 * self.tolerance:
             raise ValueError(
                 f"levels observed={self.observed} and reached={self.reached} are closer than "
@@ -36,8 +48,7 @@ class SymbolScheme:
 
     def short(self, channel: int, reached: bool) -> str:
         """The chapter's Figure 13 labels: Ro red observed, R red reached, Go, G, Bo, B."""
-        name = self.channels[channel]
-        letter = _SHORT.get(name, name[:1].upper())
+        letter = _letter(self.channels[channel])
         return letter if reached else letter + "o"
 
     def long(self, symbol: str) -> str:

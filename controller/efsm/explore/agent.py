@@ -21,7 +21,7 @@ from controller.behaviours import STOP, Approach, Behaviour, FindAnother, FindWa
 from controller.behaviours.base import WheelCommand
 from controller.efsm.explore.detector import BranchingDetector, DetectorConfig, intensity
 from controller.efsm.explore.follow import GuardedFollow
-from controller.features import COLOURS, Observation
+from controller.features import FeatureConfig, Observation
 from controller.loop import ControlLoop, StepObserver
 from drivers.base import Camera, Clock, Robot
 from protocol.errors import KheperaError
@@ -42,6 +42,8 @@ class AgentConfig:
     #: the object of the previous BP seen again within this path length is the same sighting
     #: (its pixel count dips as the robot drives past): the chapter's re-observations.
     refractory_mm: float = 300.0
+    #: the camera's colours and rules: BPs are of these colours, s has one value per colour
+    features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
         if self.d_max_mm <= 0 or self.max_segment_s <= 0:
@@ -54,7 +56,7 @@ class BPEvent:
 
     kind: Kind
     colour: str
-    s: tuple[float, ...]  # (red, green, blue) in [0, 1], see `detector.intensity`
+    s: tuple[float, ...]  # one per camera colour, in [0, 1], see `detector.intensity`
     distance_mm: float  # path length since the previous BP
     d: float  # normalised, in [0, 1]
     steps: int  # control steps of the segment
@@ -111,7 +113,7 @@ class SegmentBehaviour(Behaviour):
             found = ("reached", self.detector.reached(cam, frozenset({self.target})))
         elif self.mode == "find-another":
             found = ("reached", self.detector.reached(
-                cam, frozenset(c for c in COLOURS if c != self.target)))
+                cam, frozenset(c for c in cam.blobs if c != self.target)))
         else:
             if self.mode == "find-wall" and self.inner.done:
                 # Following from here on, with the guard against orbiting an object.
@@ -173,7 +175,7 @@ class BranchingAgent:
         behaviour = SegmentBehaviour(self.robot.model, detector, st.last, decision,
                                      self.config.refractory_mm)
         loop = ControlLoop(self.robot, behaviour, camera=self.camera, period=self.period,
-                           clock=self.clock, open_drivers=False)
+                           clock=self.clock, open_drivers=False, features=self.config.features)
         loop.observers += [*self.observers, _StopAt(behaviour, loop)]
         summary = await loop.run(duration=self.config.max_segment_s)
         if behaviour.event is None:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from controller.features import COLOURS, CameraFeatures
+from controller.features import CameraFeatures
 
 CHAPTER_PIXELS = 80 * 60
 OBSERVED_LEVEL = 0.5
@@ -41,11 +41,12 @@ def _scaled(cam: CameraFeatures, px: float) -> float:
 
 
 def intensity(cam: CameraFeatures, config: DetectorConfig) -> tuple[float, ...]:
-    """(red, green, blue) in [0, 1]: 0.5 at the observed threshold, 1 at the reached one."""
+    """One value per camera colour (`cam.colours`: red, green, blue by default), each in
+    [0, 1]: 0.5 at the observed threshold, 1 at the reached one."""
     obs, reach = _scaled(cam, config.observed_px), _scaled(cam, config.reached_px)
     out = []
-    for c in COLOURS:
-        n = cam.blobs[c].count
+    for blob in cam.blobs.values():
+        n = blob.count
         v = OBSERVED_LEVEL * n / obs if n < obs else \
             OBSERVED_LEVEL + (REACHED_LEVEL - OBSERVED_LEVEL) * (n - obs) / (reach - obs)
         out.append(min(1.0, v))
@@ -67,13 +68,13 @@ class BranchingDetector:
     def observed(self, cam: CameraFeatures) -> str | None:
         """The armed colour with most pixels at or above the observed threshold, if any."""
         level = _scaled(cam, self.config.observed_px)
-        best = [c for c in COLOURS if c not in self.disarmed and cam.blobs[c].count >= level]
+        best = [c for c, b in cam.blobs.items() if c not in self.disarmed and b.count >= level]
         return max(best, key=lambda c: cam.blobs[c].count) if best else None
 
     def reached(self, cam: CameraFeatures, colours: frozenset[str] | None = None) -> str | None:
         """A colour (among `colours`, default all) at or above the reached threshold."""
         level = _scaled(cam, self.config.reached_px)
-        pool = COLOURS if colours is None else tuple(c for c in COLOURS if c in colours)
+        pool = cam.colours if colours is None else tuple(c for c in cam.blobs if c in colours)
         best = [c for c in pool if cam.blobs[c].count >= level]
         return max(best, key=lambda c: cam.blobs[c].count) if best else None
 

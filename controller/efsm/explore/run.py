@@ -34,6 +34,7 @@ def dataset_meta(agent: BranchingAgent, source: str, seed: int | None,
     det = agent.config.detector
     return DatasetMeta(
         source=source, seed=seed, d_max_mm=agent.config.d_max_mm,
+        channels=agent.config.features.colours,
         observed_level=OBSERVED_LEVEL, reached_level=REACHED_LEVEL, symbol_tolerance=0.2,
         notes={"observed_px": det.observed_px, "reached_px": det.reached_px,
                "release_px": det.release_px, **notes})

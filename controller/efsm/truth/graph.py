@@ -33,6 +33,11 @@ class EfsmGraph:
     def __post_init__(self) -> None:
         if self.start not in self.outputs:
             raise ValueError(f"start state {self.start!r} is not a state")
+        n_s = len(self.scheme.channels)
+        for state, s in self.outputs.items():
+            if len(s) != n_s:
+                raise ValueError(f"state {state!r}: output has {len(s)} values, the scheme "
+                                 f"{n_s} channels ({', '.join(self.scheme.channels)})")
         for (src, a), tr in self.transitions.items():
             if src not in self.outputs or tr.target not in self.outputs:
                 raise ValueError(f"transition ({src!r}, {a}) → {tr.target!r}: unknown state")

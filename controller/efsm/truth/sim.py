@@ -28,6 +28,7 @@ from typing import Any, Protocol
 import numpy as np
 from rich.progress import BarColumn, TextColumn
 
+from controller.efsm.data.symbols import SymbolScheme
 from controller.efsm.explore.agent import AgentState, BPEvent, BranchingAgent
 from controller.efsm.models.forecaster import FloatArray
 from controller.efsm.truth.graph import EfsmGraph, Transition
@@ -220,7 +221,8 @@ class SimGroundTruth:
         (the state cap) keeps no outgoing arcs."""
         if self.start is None:
             raise RuntimeError("no graph yet: call explore_from_here first")
-        return EfsmGraph(dict(self.outputs), dict(self.transitions), self.start)
+        return EfsmGraph(dict(self.outputs), dict(self.transitions), self.start,
+                         scheme=SymbolScheme(channels=self.agent.config.features.colours))
 
     def complete(self) -> bool:
         return all((s, a) in self.transitions for s in self.outputs for a in (0, 1))
