@@ -1,8 +1,14 @@
 """Scaling benchmark (issue 15): generated arenas end to end, one JSON line per arena.
 
-Run: nice -n 10 .venv/bin/python bench/scale.py [--landmarks 3 5 10] [--colours 3] [--seed 1]
-[--max-bps 600 | --max-bps 600 600 400] [--bps B] [--hidden 32] [--goals 60] [--horizon 10]
-[--out DIR] [--jsonl FILE] [--figures DIR]; or `--from-jsonl FILE [--figures DIR]`: redraw only.
+Run: nice -n 10 .venv/bin/python bench/scale.py [--landmarks 3 5 10 10] [--colours 3 3 3 10]
+[--seed 1] [--max-bps 600 | --max-bps 600 600 400 600] [--bps B] [--hidden 32] [--goals 60]
+[--horizon 10] [--out DIR] [--jsonl FILE] [--figures DIR]; or `--from-jsonl FILE [--figures
+DIR]`: redraw only.
+
+The arenas: by default the issue's four, N = 3, 5, 10 with K = 3 and N = 10 with K = 10 (the
+ten-colour palette, `protocol.palette`). `--landmarks` alone gives those N with K = 3;
+`--colours` one value for all arenas or one per arena (`--landmarks 10 --colours 10`: the
+N = 10, K = 10 arena alone).
 
 Per arena (`controller.experiments.scale.scale_arena`): generate and validate, explore with the
 stopping rule (ceiling --max-bps, one value for all or one per arena; --bps: a fixed
@@ -26,11 +32,14 @@ import _bench
 from controller.experiments.scale import ScaleSize, run_scale, summary
 from controller.experiments.scale_figures import draw_scale, read_lines
 
+#: (landmarks, colours) of the issue's arenas: N in {3, 5, 10} with K = 3, and N = 10, K = 10
+DEFAULT_ARENAS = ((3, 5, 10, 10), (3, 3, 3, 10))
+
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--landmarks", type=int, nargs="+", default=[3, 5, 10])
-    p.add_argument("--colours", type=int, default=3)
+    p.add_argument("--landmarks", type=int, nargs="+")
+    p.add_argument("--colours", type=int, nargs="+")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--max-bps", type=int, nargs="+", default=[600])
     p.add_argument("--bps", type=int,
@@ -49,12 +58,19 @@ def main() -> None:
         for path in draw_scale(read_lines(a.from_jsonl), figures):
             print(path)
         return
-    if len(a.max_bps) not in (1, len(a.landmarks)):
-        p.error(f"--max-bps: give one value or one per arena ({len(a.landmarks)})")
-    ceilings = a.max_bps * len(a.landmarks) if len(a.max_bps) == 1 else a.max_bps
+    if a.landmarks is None and a.colours is None:
+        a.landmarks, a.colours = list(DEFAULT_ARENAS[0]), list(DEFAULT_ARENAS[1])
+    landmarks, colours = a.landmarks or [3, 5, 10], a.colours or [3]
+    n = len(landmarks)
+    if len(colours) not in (1, n):
+        p.error(f"--colours: give one value or one per arena ({n})")
+    if len(a.max_bps) not in (1, n):
+        p.error(f"--max-bps: give one value or one per arena ({n})")
+    ceilings = a.max_bps * n if len(a.max_bps) == 1 else a.max_bps
+    colours = colours * n if len(colours) == 1 else colours
     print(json.dumps({"machine": _bench.machine(), "load": os.getloadavg()}), flush=True)
     size = ScaleSize(horizon=a.horizon, goals=a.goals, bps=a.bps, hidden=a.hidden)
-    arenas = [(n, a.colours, m) for n, m in zip(a.landmarks, ceilings, strict=True)]
+    arenas = list(zip(landmarks, colours, ceilings, strict=True))
     lines = []
     for line in run_scale(arenas, a.seed, a.out, size,
                           on_stage=lambda text: print(text, file=sys.stderr, flush=True)):

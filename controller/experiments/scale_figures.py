@@ -58,29 +58,39 @@ def draw_scale(lines: Sequence[dict[str, Any]], folder: Path) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(5.5, 4))
     ns = [line["N"] for line in lines]
-    for i, name in enumerate(MODELS):
-        for h, style in (("5", "-"), ("10", "--")):
-            ys = [line["accuracy"][name].get(h, {}).get("mean") for line in lines]
-            if any(y is not None for y in ys):
-                ax.plot(ns, ys, style, color=f"C{i}", marker="o", label=f"{name} h{h}")
+    ks = sorted({line["K"] for line in lines})
+    for k, marker in zip(ks, "osD^v<>", strict=False):  # one line per K (sorted by N within)
+        group = [line for line in lines if line["K"] == k]
+        tag = f", K = {k}" if len(ks) > 1 else ""
+        for i, name in enumerate(MODELS):
+            for h, style in (("5", "-"), ("10", "--")):
+                ys = [line["accuracy"][name].get(h, {}).get("mean") for line in group]
+                if any(y is not None for y in ys):
+                    ax.plot([line["N"] for line in group], ys, style, color=f"C{i}",
+                            marker=marker, label=f"{name} h{h}{tag}")
     ax.set_xlabel("landmarks N")
     ax.set_ylabel("symbol accuracy")
-    ax.set_xticks(ns)
+    ax.set_xticks(sorted(set(ns)))
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:  # no line when no arena reached horizon 5
         ax.legend(fontsize=7, ncol=2)
     written.append(_save(fig, folder / "scale_vs_n.png", save_figure_atomic, plt))
 
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    ax.plot(ns, [line["bps"] for line in lines], marker="o", label="BPs explored")
+    for k, marker in zip(ks, "osD^v<>", strict=False):
+        group = [line for line in lines if line["K"] == k]
+        ax.plot([line["N"] for line in group], [line["bps"] for line in group], marker=marker,
+                label="BPs explored" + (f", K = {k}" if len(ks) > 1 else ""))
     for line in lines:
         ax.annotate(line["stopped_by"],
                     (line["N"], line["bps"]), textcoords="offset points", xytext=(4, 4),
                     fontsize=8)
-    ax.plot(ns, [line["max_bps"] for line in lines], ":", color="grey", label="ceiling")
+    ceilings = sorted({(line["N"], line["max_bps"]) for line in lines})
+    ax.plot([n for n, _ in ceilings], [m for _, m in ceilings], ":", color="grey",
+            label="ceiling")
     ax.set_xlabel("landmarks N")
     ax.set_ylabel("branching points")
-    ax.set_xticks(ns)
+    ax.set_xticks(sorted(set(ns)))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     written.append(_save(fig, folder / "scale_bps.png", save_figure_atomic, plt))
