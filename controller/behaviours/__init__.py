@@ -22,6 +22,7 @@ from controller.behaviours.seeking import (
     FindWall,
 )
 from protocol.errors import KheperaError
+from protocol.palette import PALETTE_NAMES
 from protocol.robot_model import RobotModel
 
 BehaviourFactory = Callable[[RobotModel], Behaviour]
@@ -31,9 +32,9 @@ BEHAVIOURS: dict[str, BehaviourFactory] = {
     "braitenberg": Braitenberg,
     "wall-follow": WallFollow,
     "approach": Approach,  # red
-    "approach-red": partial(Approach, colour="red"),
-    "approach-green": partial(Approach, colour="green"),
-    "approach-blue": partial(Approach, colour="blue"),
+    # every landmark colour (beyond red, green, blue the camera must be configured with it:
+    # `khepera run --sim ARENA` takes the arena's colours)
+    **{f"approach-{c}": partial(Approach, colour=c) for c in PALETTE_NAMES},
     "find-another": FindAnother,
     "find-wall": FindWall,
     "idle": Idle,
@@ -52,7 +53,7 @@ def _rl(model: RobotModel, path: Path) -> Behaviour:
 LEARNED_BEHAVIOURS: dict[str, LearnedFactory] = {"rl": _rl}
 
 CAMERA_BEHAVIOURS = frozenset(
-    {"approach", "approach-red", "approach-green", "approach-blue", "find-another", "rl"})
+    {"approach", *(f"approach-{c}" for c in PALETTE_NAMES), "find-another", "rl"})
 
 
 class UnknownBehaviour(KheperaError, ValueError):

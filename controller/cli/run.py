@@ -171,7 +171,7 @@ def run(
     telemetry = None
     loop = ControlLoop(rig.robot, chosen, camera=rig.camera, period=period_s, observers=observers,
                        reconnect_s=settings.reconnect_s, open_drivers=False,
-                       max_failed_steps=settings.max_failed_steps)
+                       max_failed_steps=settings.max_failed_steps, features=rig.features)
     if telemetry_url is not None:
         try:
             telemetry_config = TelemetryConfig.from_url(telemetry_url,

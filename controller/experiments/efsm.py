@@ -47,28 +47,11 @@ def min_training_points(kind: str, select_horizon: int) -> int:
     return max(MIN_TRAINING_POINTS, int(warmup) + select_horizon + 1)
 
 
-def arena_features(arena: Arena) -> FeatureConfig:
-    """The camera's colours in a simulated arena: the landmark palette's colours
-    (`protocol.palette`) its objects are painted in, each object's colour classified by hue
-    (`features.PALETTE_CONFIG`). When they are among red, green and blue (every shipped
-    arena, every generated one of K <= 3), the default `FeatureConfig()` (red, green and
-    blue by dominance: the runs of before the palette); otherwise those colours by hue."""
-    from controller.features import COLOURS, PALETTE_CONFIG, FeatureConfig, extract_features
-
-    painted = set()
-    for o in arena.objects:
-        pixel = np.array([[o.colour]], dtype=np.uint8)
-        painted |= {c for c, b in extract_features(pixel, PALETTE_CONFIG).blobs.items()
-                    if b.count}
-    if painted <= set(COLOURS):
-        return FeatureConfig()
-    return FeatureConfig.for_colours(painted)
-
-
 def landmarks(arena: Arena, features: FeatureConfig | None = None) -> list[tuple[int, str]]:
     """(object id, colour) of each object the branching-point detector can fire on: one whose
     colour the camera's classifier (`controller.features`, with `features`, default the
     arena's `arena_features`) sees as one of its colours."""
+    from controller.experiments.rigs import arena_features
     from controller.features import extract_features
 
     cfg = features if features is not None else arena_features(arena)
@@ -89,6 +72,7 @@ def sim_truth(arena: str | Arena, seed: int, camera_noise: float | None = None,
     colours (the agent could never get past its first object)."""
     from controller.efsm.explore.agent import AgentConfig, BranchingAgent
     from controller.efsm.truth.sim import Landmark, SimGroundTruth
+    from controller.experiments.rigs import arena_features
     from drivers.sim import SimCamera, SimRobot
     from protocol.palette import PALETTE_NAMES
     from sim_backend.arena import load_arena

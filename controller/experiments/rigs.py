@@ -20,6 +20,7 @@ from controller.experiments.errors import InputError
 
 if TYPE_CHECKING:
     from controller.config import KheperaSettings
+    from controller.features import FeatureConfig
     from drivers.base import Camera, Robot
     from sim_backend.arena import Arena
 
@@ -36,6 +37,9 @@ class Rig:
     camera: Camera | None
     source: str
     world: Any = None  # the simulated world, when there is one (it counts collisions)
+    #: the camera's colours and rules: the arena's in simulation (`arena_features`), else None
+    #: (the default, red, green and blue)
+    features: FeatureConfig | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @contextlib.asynccontextmanager
@@ -82,7 +86,8 @@ def build_rig(sim: str | None, settings: KheperaSettings, robot_given: bool, see
         model = load_robot_model(settings.robot) if robot_given else None
         world = World(load_arena(sim), model=model, seed=seed)
         sim_robot = SimRobot(world, seed=seed)
-        return Rig(sim_robot, SimCamera(world) if want_camera else None, f"sim:{sim}", world)
+        return Rig(sim_robot, SimCamera(world) if want_camera else None, f"sim:{sim}", world,
+                   features=arena_features(world.arena))
     from drivers.camera import OpenCVCamera
     from drivers.serial import SerialRobot
 
@@ -92,6 +97,24 @@ def build_rig(sim: str | None, settings: KheperaSettings, robot_given: bool, see
                                timeout=settings.reply_timeout_s, retries=settings.retries)
     camera = OpenCVCamera(settings.camera) if settings.camera is not None else None
     return Rig(serial_robot, camera, port)
+
+
+def arena_features(arena: Arena) -> FeatureConfig:
+    """The camera's colours in a simulated arena: the landmark palette's colours
+    (`protocol.palette`) its objects are painted in, each object's colour classified by hue
+    (`features.PALETTE_CONFIG`). When they are among red, green and blue (every shipped
+    arena, every generated one of K <= 3), the default `FeatureConfig()` (red, green and
+    blue by dominance: the runs of before the palette); otherwise those colours by hue."""
+    from controller.features import COLOURS, PALETTE_CONFIG, FeatureConfig, extract_features
+
+    painted = set()
+    for o in arena.objects:
+        pixel = np.array([[o.colour]], dtype=np.uint8)
+        painted |= {c for c, b in extract_features(pixel, PALETTE_CONFIG).blobs.items()
+                    if b.count}
+    if painted <= set(COLOURS):
+        return FeatureConfig()
+    return FeatureConfig.for_colours(painted)
 
 
 def free_pose(arena: Arena, radius: float, rng: np.random.Generator,

@@ -13,7 +13,8 @@ import pytest
 
 from controller.efsm.data.dataset import load_dataset
 from controller.efsm.data.symbols import UNCLEAR, SymbolScheme
-from controller.experiments.efsm import arena_features, landmarks
+from controller.experiments.efsm import landmarks
+from controller.experiments.rigs import arena_features
 from controller.experiments.scale import MODELS, ScaleSize, run_scale
 from controller.features import PALETTE_CONFIG, FeatureConfig
 from protocol.palette import PALETTE, PALETTE_NAMES
