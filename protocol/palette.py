@@ -55,6 +55,12 @@ def landmark_colour(name: str) -> LandmarkColour:
                          f"{', '.join(PALETTE_NAMES)}") from None
 
 
+def initial(name: str) -> str:
+    """A channel's letter in output symbols: its palette initial, else its first letter."""
+    known = BY_NAME.get(name)
+    return known.initial if known is not None else name[:1].upper()
+
+
 def hue_of(rgb: RGB) -> float:
     """The hue of an RGB colour in degrees, [0, 360) (0 for a grey)."""
     r, g, b = rgb

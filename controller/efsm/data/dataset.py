@@ -7,11 +7,12 @@ from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from controller.files import check_header, sniff_format, write_text_atomic, wrong_kind
 from protocol.datafiles import read_json_file, validation_message
 from protocol.errors import KheperaError
+from protocol.palette import initial
 
 FORMAT = "khepera-efsm-dataset"
 VERSION = 1
@@ -58,6 +59,15 @@ class DatasetMeta(BaseModel):
     stopped_by: Literal["rule", "budget"] | None = None
     branching_points: int | None = Field(default=None, ge=0)
     exploration: dict[str, Any] | None = None
+
+    @field_validator("channels")
+    @classmethod
+    def _distinct_letters(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        letters = [initial(c) for c in value]
+        if not value or len(set(letters)) != len(letters) or "E" in letters:
+            raise ValueError(f"channels {list(value)} give the symbol letters {letters}: "
+                             "expected at least one, all different, none 'E' (unclear)")
+        return value
 
 
 class EfsmDataset(BaseModel):

@@ -14,14 +14,9 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.efsm.data.dataset import DatasetMeta
-from protocol.palette import BY_NAME
+from protocol.palette import initial
 
 UNCLEAR = "E"
-
-
-def _letter(channel: str) -> str:
-    known = BY_NAME.get(channel)
-    return known.initial if known is not None else channel[:1].upper()
 
 
 @dataclass(frozen=True)
@@ -32,7 +27,7 @@ class SymbolScheme:
     tolerance: float = 0.2
 
     def __post_init__(self) -> None:
-        letters = [_letter(c) for c in self.channels]
+        letters = [initial(c) for c in self.channels]
         if len(set(letters)) != len(letters) or UNCLEAR in letters:
             raise ValueError(
                 f"channels {list(self.channels)} give the symbol letters {letters}: they must "
@@ -48,7 +43,7 @@ class SymbolScheme:
 
     def short(self, channel: int, reached: bool) -> str:
         """The chapter's Figure 13 labels: Ro red observed, R red reached, Go, G, Bo, B."""
-        letter = _letter(self.channels[channel])
+        letter = initial(self.channels[channel])
         return letter if reached else letter + "o"
 
     def long(self, symbol: str) -> str:
