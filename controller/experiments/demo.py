@@ -70,10 +70,10 @@ async def run_demo(out: Path, seed: int = 0, goal: str = "green-reached",
     its numbers. `on_stage(text)` announces each stage. In simulation with `parallel` the
     learning side runs in a worker process beside the test side (`demo_learn`): the same
     numbers, sooner on two cores."""
-    from controller.experiments.demo_learn import torch_threads
     from controller.files import write_text_atomic
+    from controller.threads import compute_threads
     t0 = time.perf_counter()
-    with torch_threads(1):
+    with compute_threads(1):
         numbers = await demo_pipeline(out, seed, goal, size, serial_speed, on_stage, parallel)
     numbers["seconds"] = round(time.perf_counter() - t0, 1)
     write_text_atomic(out / "summary.json", json.dumps(numbers, indent=1))

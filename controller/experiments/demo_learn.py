@@ -26,6 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from controller.threads import compute_threads
+
 if TYPE_CHECKING:
     from controller.efsm.data.dataset import EfsmDataset
     from controller.efsm.evaluation.report import Baselines
@@ -121,7 +123,7 @@ async def explore_stage(out: Path, seed: int, bps: int | None, serial_speed: flo
 
 def explore_in_worker(out: Path, seed: int, bps: int | None, max_bps: int) -> Explored:
     """`explore_clean` in simulation, in a worker process."""
-    with torch_threads(1):
+    with compute_threads(1):
         return asyncio.run(explore_clean(out, seed, bps, max_bps, None))
 
 
@@ -129,33 +131,15 @@ def rl_in_worker(folder: Path, arena: str, steps: int, seed: int, eval_seeds: in
                  ) -> dict[str, Any]:
     """The demo's RL stage (`experiments.rl.rl_report`) in a worker process."""
     from controller.experiments.rl import rl_report
-    with torch_threads(1):
+    with compute_threads(1):
         return asyncio.run(rl_report(folder, arena, steps, seed, eval_seeds=eval_seeds))
 
 
 def baselines_in_worker(clean: EfsmDataset, gru_iterations: int) -> Baselines:
     """The evaluation's baselines (`report.fit_baselines`, its default seed), silent."""
     from controller.efsm.evaluation.report import fit_baselines
-    with torch_threads(1):
+    with compute_threads(1):
         return fit_baselines(clean, gru_iterations=gru_iterations)
-
-
-@contextlib.contextmanager
-def torch_threads(n: int) -> Iterator[None]:
-    """PyTorch's intra-op threads set to `n` inside the block.
-
-    The demo's networks are tiny (4–8 hidden units, a few hundred rows): a second thread buys
-    nothing, and where the other core is busy (another program, or the demo's own worker
-    process) every op waits for a thread that is not scheduled. Under a load average of 6.8
-    on 2 cores one thread trained the GRU 4× and rolled programs out 60× faster than two,
-    with the same numbers to the last bit (bench/RESULTS.md, "Demo time")."""
-    import torch
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 @contextlib.contextmanager

@@ -195,9 +195,9 @@ def run_scale(arenas: Sequence[tuple[int, int, int]], seed: int, out: Path,
     thread (the other core belongs to someone else; a second thread only waits for it)."""
     from dataclasses import replace
 
-    from controller.experiments.demo_learn import torch_threads
+    from controller.threads import compute_threads
     for landmarks, colours, max_bps in arenas:
-        with torch_threads(1):
+        with compute_threads(1):
             yield asyncio.run(scale_arena(landmarks, colours, seed, out,
                                           replace(size, max_bps=max_bps), on_stage))
 

@@ -28,6 +28,7 @@ from controller.efsm.models.forecaster import (
 )
 from controller.efsm.models.gru import GruNet
 from controller.efsm.models.lookup import LookupTable
+from controller.threads import compute_threads
 
 GroundTruth = Callable[[int, IntArray], FloatArray]  # (t, programs (P,k)) → (P, k, n_s + 1)
 
@@ -62,17 +63,12 @@ class ProgramErrors:
 
 @contextmanager
 def one_thread() -> Iterator[None]:
-    """Torch on one intra-op thread for the duration: closed-loop rollouts are many tiny ops
-    on batches of a few hundred rows, which a second thread does not speed up, and on this
-    shared 2-core machine waiting for it made each rollout 6–9 times slower (efsm arena,
-    287 programs × 10 steps: 33–47 ms on 2 threads, 5–6 ms on 1, load average 2)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    """One thread for the duration (`controller.threads`): closed-loop rollouts are many tiny
+    ops on batches of a few hundred rows, and on this shared 2-core machine waiting for a
+    second thread made each rollout 6–9 times slower (efsm arena, 287 programs × 10 steps:
+    33–47 ms on 2 threads, 5–6 ms on 1, load average 2)."""
+    with compute_threads(1):
         yield
-    finally:
-        torch.set_num_threads(before)
-
 
 def program_errors(model: Forecaster, data: EfsmDataset, truth: GroundTruth, horizon: int,
                    starts: Sequence[int], scheme: SymbolScheme,
