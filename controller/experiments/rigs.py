@@ -105,13 +105,10 @@ def arena_features(arena: Arena) -> FeatureConfig:
     (`features.PALETTE_CONFIG`). When they are among red, green and blue (every shipped
     arena, every generated one of K <= 3), the default `FeatureConfig()` (red, green and
     blue by dominance: the runs of before the palette); otherwise those colours by hue."""
-    from controller.features import COLOURS, PALETTE_CONFIG, FeatureConfig, extract_features
+    from controller.experiments.efsm import landmarks
+    from controller.features import COLOURS, PALETTE_CONFIG, FeatureConfig
 
-    painted = set()
-    for o in arena.objects:
-        pixel = np.array([[o.colour]], dtype=np.uint8)
-        painted |= {c for c, b in extract_features(pixel, PALETTE_CONFIG).blobs.items()
-                    if b.count}
+    painted = {colour for _, colour in landmarks(arena, PALETTE_CONFIG)}
     if painted <= set(COLOURS):
         return FeatureConfig()
     return FeatureConfig.for_colours(painted)
