@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import asyncio
 import os
+import shutil
 import sys
 import time
-from collections.abc import Awaitable, Callable, Iterator
+from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
@@ -226,3 +227,26 @@ def pytest_terminal_summary(terminalreporter: Any, exitstatus: int,
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     if _realtime_verdict()[2] and session.exitstatus == pytest.ExitCode.OK:
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+# A real headless browser (Debian's Chromium, driven by Playwright) for the live view's tests.
+# `make services` installs chromium when root on Debian; without it these tests are skipped
+# with the reason (a failure in CI). No browser is downloaded: Playwright drives it.
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+
+
+@pytest.fixture
+async def browser() -> AsyncIterator[Any]:
+    playwright = pytest.importorskip("playwright.async_api")
+    if not Path(CHROMIUM).exists():
+        if os.environ.get("CI"):  # `make test` installs it: in CI a missing browser is a failure
+            pytest.fail(f"{CHROMIUM} is missing: `make services` should have installed chromium")
+        pytest.skip("Debian's chromium is not installed (apt-get install chromium; "
+                    "`make services` installs it as root)")
+    async with playwright.async_playwright() as p:
+        # root (CI) cannot use Chromium's sandbox
+        chrome = await p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        try:
+            yield chrome
+        finally:
+            await chrome.close()

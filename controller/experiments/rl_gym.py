@@ -4,6 +4,7 @@ simulator by default, or on a given `Robot` + `Camera`, built from `gymnasium.ma
     gymnasium.make("controller.rl:khepera/E2-v0", max_steps=500, config={"eta": 0.2},
                    arena="my_arena.json", render_mode="rgb_array")
     gymnasium.make("controller.rl:khepera/E2-v0", robot=SerialRobot(...), camera=OpenCVCamera(...))
+    gymnasium.make("controller.rl:khepera/E2-v0", render_mode="human", view="127.0.0.1:8765")
 
 Each `reset(seed=s)` builds a fresh world whose start pose is drawn from the session seed (as
 `khepera rl evaluate` draws its start poses; `random_start=False` starts at the arena's own
@@ -24,7 +25,8 @@ if TYPE_CHECKING:
     from controller.rl.env import SessionMaker
     from sim_backend.arena import Arena
 
-OPTIONS = ("arena", "max_steps", "config", "render_mode", "robot", "camera", "random_start")
+OPTIONS = ("arena", "max_steps", "config", "render_mode", "robot", "camera", "random_start",
+           "view")
 
 
 def scene_of(arena: Arena) -> Scene:
@@ -60,6 +62,25 @@ def _max_steps(value: object) -> int:
     return value
 
 
+def _view(value: object, render_mode: object) -> str:
+    from controller.experiments.errors import InputError
+    from controller.view.server import parse_view
+
+    if value is None:
+        return "127.0.0.1:0"
+    if render_mode != "human":
+        raise EnvOptionError(f"option view: the page is served in render_mode 'human', got "
+                             f"render_mode {render_mode!r}")
+    if not isinstance(value, str):
+        raise EnvOptionError(f"option view: expected 'HOST:PORT', got {type(value).__name__}")
+    try:
+        parse_view(value)
+    except InputError:
+        raise EnvOptionError(f"option view: expected HOST:PORT (port 0..65535, 0 = any free), "
+                             f"got {value!r}") from None
+    return value
+
+
 class ArenaEnv(KheperaRLEnv):
     """`KheperaRLEnv` from keyword options (`OPTIONS`), as `gymnasium.make` passes them."""
 
@@ -75,6 +96,7 @@ class ArenaEnv(KheperaRLEnv):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise EnvOptionError(f"option render_mode: expected one of "
                                  f"{self.metadata['render_modes']} or None, got {render_mode!r}")
+        view = _view(options.get("view"), render_mode)
         robot, camera = options.get("robot"), options.get("camera")
         if robot is not None and not isinstance(robot, Robot):
             raise EnvOptionError(f"option robot: expected a drivers.base.Robot, got "
@@ -112,4 +134,5 @@ class ArenaEnv(KheperaRLEnv):
         else:
             scene, start = NO_ARENA, (0.0, 0.0, 0.0)
         super().__init__(make, _config(options.get("config", {})),
-                         _max_steps(options.get("max_steps", 500)), render_mode, scene, start)
+                         _max_steps(options.get("max_steps", 500)), render_mode, scene, start,
+                         view, arena)

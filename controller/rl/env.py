@@ -10,15 +10,21 @@ The environment drives any `Robot` + `Camera` through its own event loop; `make_
 builds a fresh, unopened pair for each `reset` (a new simulated world, or a physical robot),
 optionally with a probe of the true pose (`controller.rl.evaluate.Probe`, simulation only).
 `render_mode="rgb_array"` draws `controller.rl.render.TopView` of `scene` (the arena): the pose
-from the probe, else from odometry started at the scene's `start`. Registered ids and the
-keyword options of `gymnasium.make` are `controller.rl.registration`'s.
+from the probe, else from odometry started at the scene's `start`. `render_mode="human"` serves
+the live web view (`controller.view`) on `view` (HOST:PORT; port 0 = any free) from the first
+`reset` to `close`, its URL on stderr and in `view_url`: every `reset` and `step` is shown, paced
+to `render_fps` (the chapter's period, so a simulated run plays in real time), and `render()`
+returns None, as Gymnasium's human mode does. Registered ids and the keyword options of
+`gymnasium.make` are `controller.rl.registration`'s.
 """
 
 from __future__ import annotations
 
 import asyncio
+import sys
+import time
 from collections.abc import Callable, Coroutine
-from typing import Any, ClassVar, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -33,6 +39,10 @@ from controller.rl.render import NO_ARENA, Image, Scene, TopView
 from controller.rl.runner import Sensed, Stepper
 from drivers.base import Camera, Robot
 
+if TYPE_CHECKING:
+    from controller.view.threaded import ThreadedView
+    from sim_backend.arena import Arena
+
 SessionMaker = Callable[[int], tuple[Robot, Camera] | tuple[Robot, Camera, Probe | None]]
 T = TypeVar("T")
 CS_HIGH = 50.0  # generous bound of one colour sector (cs at 0.5 units from 3 rays)
@@ -40,12 +50,12 @@ CS_HIGH = 50.0  # generous bound of one colour sector (cs at 0.5 units from 3 ra
 
 class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
     metadata: ClassVar[dict[str, Any]] = {  # type: ignore[misc]
-        "render_modes": ["rgb_array"], "render_fps": 20}  # the chapter's 50 ms period
+        "render_modes": ["rgb_array", "human"], "render_fps": 20}  # the chapter's 50 ms
 
     def __init__(self, make_session: SessionMaker, config: RLConfig | None = None,
                  max_steps: int = 500, render_mode: str | None = None,
                  scene: Scene | None = None, start: tuple[float, float, float] = (0, 0, 0),
-                 ) -> None:
+                 view: str = "127.0.0.1:0", arena: Arena | None = None) -> None:
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
@@ -56,6 +66,12 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         self.scene = scene or NO_ARENA
         self.start = start
         self._view: TopView | None = None
+        self.view = view  # where human mode serves its page
+        self.arena = arena  # what the page draws (None: it scales to the robot's trail)
+        self.view_url: str | None = None
+        self._page: ThreadedView | None = None
+        self._shown_at = 0.0
+        self._action: int | None = None
         self._probe: Probe | None = None
         self._sensed: Sensed | None = None
         high = np.concatenate([np.ones(8), np.full(8, CS_HIGH)]).astype(np.float32)
@@ -100,7 +116,9 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         self._commands = wheel_commands(robot.model, self.config.forward_mm, self.config.turn_rad)
         self._stepper = Stepper(robot, camera, self.config)
         sensed = self._sensed = self._run(self._stepper.start())
-        self._t = 0
+        self._t, self._action = 0, None
+        if self.render_mode == "human":
+            self._show()
         return self.vector(sensed.obs), {"session_seed": session_seed}
 
     def step(self, action: np.int64 | int) -> tuple[npt.NDArray[np.float32], float, bool, bool,
@@ -112,6 +130,9 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
             raise ValueError(f"action must be 0, 1 or 2, got {action!r}")
         sensed = self._sensed = self._run(self._stepper.step(*self._commands[a]))
         self._t += 1
+        self._action = a
+        if self.render_mode == "human":
+            self._show()
         info = {"collided": touching(sensed.obs, self.config.contact_threshold)}
         return (self.vector(sensed.obs), -self.cost(a, sensed.obs), False,
                 self._t >= self.max_steps, info)
@@ -129,6 +150,7 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         return x0 + c * o.x - s * o.y, y0 + s * o.x + c * o.y, t0 + o.theta
 
     def render(self) -> Image | None:
+        """The top view in "rgb_array" mode; None otherwise ("human" shows every step)."""
         if self.render_mode != "rgb_array":
             return None
         if self._robot is None or self._sensed is None:
@@ -136,6 +158,46 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         if self._view is None or self._view.model != self._robot.model:
             self._view = TopView(self.scene, self._robot.model)
         return self._view.draw(self.pose(), self._sensed.obs.proximity, self._sensed.frame)
+
+    def _show(self) -> None:
+        """Human mode: the newest step to the page, then wait out the rest of its frame."""
+        from controller.behaviours.base import WheelCommand
+        from controller.loop import StepRecord
+        from controller.rl.actions import Action
+        from controller.view.live import step_snapshot
+
+        assert self._robot is not None and self._sensed is not None
+        if self._page is None:
+            self._page = self._serve(self._robot)
+        command = WheelCommand(*self._commands[self._action]) if self._action is not None \
+            else WheelCommand(0, 0)
+        phase = Action(self._action).name.lower() if self._action is not None else "reset"
+        missed = self._stepper.missed if self._stepper is not None else 0
+        record = StepRecord(self._sensed.obs, command, "gymnasium agent", phase, missed)
+        build = step_snapshot(record, self.pose(), frame=self._sensed.frame.copy())
+        if self._probe is None:  # the pose drawn is odometry from `start`, not the truth
+            inner = build
+
+            def build() -> dict[str, Any]:
+                return {**inner(), "pose_kind": "odometry"}
+        self._page.publish(build)
+        frame_s = 1.0 / self.metadata["render_fps"]
+        wait = self._shown_at + frame_s - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        self._shown_at = time.monotonic()
+
+    def _serve(self, robot: Robot) -> ThreadedView:
+        from controller.view.state import scene
+        from controller.view.threaded import ThreadedView
+
+        truth = self._probe is not None
+        source = f"gymnasium:{self.arena.name}" if self.arena is not None else "gymnasium"
+        page = ThreadedView(self.view, scene(robot.model, self.arena, source,
+                                             "true" if truth else "odometry"))
+        self.view_url = page.start()
+        print(f"view: {self.view_url}", file=sys.stderr, flush=True)
+        return page
 
     def _close_session(self) -> None:
         if self._robot is not None:
@@ -153,3 +215,6 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
             self._close_session()
         finally:
             self._loop.close()
+            if self._page is not None:
+                self._page.close()
+                self._page = None

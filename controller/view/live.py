@@ -17,13 +17,14 @@ from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
 from controller.loop import ControlLoop, LoopSummary, StepRecord
-from controller.view.hub import Hub
+from controller.view.hub import Builder, Hub
 from controller.view.server import Controls, ViewServer, parse_view
 from controller.view.sim import LoopControls, PacedClock
 from controller.view.state import EfsmPanel, Json, frame_json, rl_json, scene, step_json
 
 if TYPE_CHECKING:
     from controller.efsm.explore.agent import BranchingAgent
+    from drivers.base import Frame
     from protocol.robot_model import RobotModel
     from sim_backend.emulator import Emulator
     from sim_backend.world import World
@@ -33,6 +34,21 @@ Pose3 = tuple[float, float, float]
 
 def _stderr(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
+
+
+def step_snapshot(record: StepRecord, pose: Pose3 | None, decision: Any = None,
+                  frame: Frame | None = None) -> Builder:
+    """The page's snapshot of one step, built when a page asks: the step, the camera frame
+    (`frame`, else the observation's) and an RL decision's Q-values if there is one."""
+
+    def build() -> Json:
+        out = step_json(record, pose)
+        out["frame"] = frame_json(frame if frame is not None else record.obs.frame)
+        if (rl := rl_json(decision)) is not None:
+            out["rl"] = rl
+        return out
+
+    return build
 
 
 class ViewObserver:
@@ -50,15 +66,7 @@ class ViewObserver:
         pose = self.true_pose() if self.true_pose is not None else None
         decision = getattr(self.behaviour(), "last", None) if self.behaviour else None
         self.ended = None
-
-        def build() -> Json:
-            out = step_json(record, pose)
-            out["frame"] = frame_json(record.obs.frame)
-            if (rl := rl_json(decision)) is not None:
-                out["rl"] = rl
-            return out
-
-        self.hub.publish(build)
+        self.hub.publish(step_snapshot(record, pose, decision))
 
     def on_end(self, summary: LoopSummary) -> None:
         if not self.muted:

@@ -1,44 +1,16 @@
-"""A real headless browser (Debian's Chromium, driven by Playwright) and watched runs.
-
-`make services` installs chromium when root on Debian; without it these tests are skipped
-with the reason. No browser is downloaded: Playwright drives /usr/bin/chromium.
-"""
+"""Watched runs and reading the page (the `browser` fixture is in tests/conftest.py)."""
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import os
-import shutil
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
-
-import pytest
 
 from controller.behaviours import make_behaviour
 from controller.loop import ControlLoop, LoopSummary, StepRecord
 from controller.view.live import LiveView
-
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-
-
-@pytest.fixture
-async def browser() -> AsyncIterator[Any]:
-    playwright = pytest.importorskip("playwright.async_api")
-    if not Path(CHROMIUM).exists():
-        if os.environ.get("CI"):  # `make test` installs it: in CI a missing browser is a failure
-            pytest.fail(f"{CHROMIUM} is missing: `make services` should have installed chromium")
-        pytest.skip("Debian's chromium is not installed (apt-get install chromium; "
-                    "`make services` installs it as root)")
-    async with playwright.async_playwright() as p:
-        # root (CI) cannot use Chromium's sandbox
-        chrome = await p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
-        try:
-            yield chrome
-        finally:
-            await chrome.close()
 
 
 async def dataset(page: Any) -> dict[str, str]:
