@@ -17,6 +17,7 @@ from typing import Annotated, Any
 import typer
 
 from controller.cli.app import app, run_async
+from controller.experiments.errors import InputError
 from protocol.files import check_output_path
 
 REGIME_HELP = ("default: the project's methods; chapter: the chapter's (explore: random, 101 "
@@ -57,6 +58,9 @@ def explore_cmd(
     hidden: Annotated[int, typer.Option(
         min=1, help="hidden units of the on-line learner, whose errors the stopping rule "
         "scores (give `efsm train` the same)")] = 8,
+    colours: Annotated[str | None, typer.Option(
+        help="the robot camera's landmark colours, palette names: red,yellow,green,blue "
+        "(with --port; default red,green,blue; a simulated arena gives its own)")] = None,
 ) -> None:
     """Explore while the map trains on-line, until its own prediction error says it has
     learned enough (or --branching-points N); Ctrl-C keeps every BP recorded so far.
@@ -69,6 +73,9 @@ def explore_cmd(
     )
 
     if check_regime(regime) == "chapter":
+        if colours is not None:
+            raise InputError("--regime chapter explores the chapter's red, green and blue; "
+                             "drop --colours")
         data = run_async(chapter_explore_run(
             out, seed, arena, port, camera, speed,
             branching_points or CHAPTER_BRANCHING_POINTS, progress=True))
@@ -79,7 +86,7 @@ def explore_cmd(
     data = run_async(explore_run(out, branching_points, seed, arena=arena, port=port,
                                  camera=camera, speed=speed, progress=True, policy=policy,
                                  max_branching_points=max_branching_points, view=view,
-                                 stop_test=stop_test, hidden=hidden))
+                                 stop_test=stop_test, hidden=hidden, colours=colours))
     typer.echo(f"wrote {len(data)} branching points to {out} (stopped by "
                f"{data.meta.stopped_by})")
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 from urllib.parse import urlsplit
 
 from pydantic import (
@@ -20,10 +20,16 @@ from pydantic import (
     field_validator,
     model_validator,
 )
-from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict
+from pydantic_settings import (
+    BaseSettings,
+    NoDecode,
+    PydanticBaseSettingsSource,
+    SettingsConfigDict,
+)
 
 from controller.behaviours import BEHAVIOURS
 from protocol.errors import KheperaError
+from protocol.palette import PALETTE_NAMES
 from protocol.robot_model import RobotModelError, load_robot_model
 
 VERSION: Literal[1] = 1
@@ -104,6 +110,10 @@ class KheperaSettings(BaseSettings):
     retries: int = Field(default=2, ge=0, le=10)
     robot: str = "khepera2"  # a preset name or a RobotModel JSON file
     camera: int | str | None = None  # V4L2 index, device path or stream URL
+    # The camera's landmark colours, palette names (`protocol/palette.py`): a list in TOML,
+    # commas in the environment (KHEPERA_COLOURS=red,yellow,green,blue). None: red, green and
+    # blue, or in simulation the arena's. Set, they win over the arena's, as `robot` does.
+    colours: Annotated[tuple[str, ...] | None, NoDecode] = None
     control_period_s: float | None = Field(default=None, gt=0, le=5)  # None: the preset's
     # After the port vanishes (adapter unplugged), wait this long for it to come back and carry
     # on; None: stop the run with an error (the default: a robot left alone is stopped).
@@ -160,6 +170,27 @@ class KheperaSettings(BaseSettings):
         if isinstance(camera, int) and camera < 0:
             raise ValueError(f"a V4L2 index is >= 0, got {camera}")
         return camera
+
+    @field_validator("colours", mode="before")
+    @classmethod
+    def _colours_text(cls, colours: object) -> object:
+        if isinstance(colours, str):
+            return tuple(c.strip() for c in colours.split(","))
+        return colours
+
+    @field_validator("colours")
+    @classmethod
+    def _colours(cls, colours: tuple[str, ...] | None) -> tuple[str, ...] | None:
+        if colours is None:
+            return None
+        if not colours:
+            raise ValueError("must name at least one colour; leave it out for red, green, blue")
+        for c in colours:
+            if c not in PALETTE_NAMES:
+                raise ValueError(f"unknown colour {c!r}; known: {', '.join(PALETTE_NAMES)}")
+        if len(set(colours)) != len(colours):
+            raise ValueError(f"{list(colours)} names a colour twice")
+        return colours
 
     @field_validator("behaviour")
     @classmethod

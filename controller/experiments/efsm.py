@@ -101,10 +101,12 @@ def sim_truth(arena: str | Arena, seed: int, camera_noise: float | None = None,
                           robot, lambda: world.pose, marks)
 
 
-def robot_agent(port: str, camera: str, speed: float = 1.0) -> BranchingAgent:
-    """A robot on a serial link with its camera. `speed` ≠ 1 matches the time base of
-    `khepera sim --speed SPEED`: control periods and distances are then in robot time."""
-    from controller.efsm.explore.agent import BranchingAgent
+def robot_agent(port: str, camera: str, speed: float = 1.0,
+                features: FeatureConfig | None = None) -> BranchingAgent:
+    """A robot on a serial link with its camera, whose colours are `features` (None: red,
+    green and blue). `speed` ≠ 1 matches the time base of `khepera sim --speed SPEED`:
+    control periods and distances are then in robot time."""
+    from controller.efsm.explore.agent import AgentConfig, BranchingAgent
     from drivers.base import ScaledClock, WallClock
     from drivers.camera import OpenCVCamera
     from drivers.serial import SerialRobot
@@ -112,21 +114,30 @@ def robot_agent(port: str, camera: str, speed: float = 1.0) -> BranchingAgent:
     if not (math.isfinite(speed) and speed > 0):
         raise InputError(f"--speed must be a positive number, got {speed}")
     clock = WallClock() if speed == 1.0 else ScaledClock(speed)
-    return BranchingAgent(SerialRobot(port, clock=clock), OpenCVCamera(camera))
+    config = AgentConfig(features=features) if features is not None else None
+    return BranchingAgent(SerialRobot(port, clock=clock), OpenCVCamera(camera), config)
 
 
 def exploration_rig(arena: str | None, port: str | None, camera: str | None, speed: float,
-                    seed: int, camera_noise: float | None = None
+                    seed: int, camera_noise: float | None = None,
+                    colours: str | None = None,
                     ) -> tuple[BranchingAgent, Labeller | None, str]:
     """The agent to explore with, its true-state labeller (simulation only) and the dataset's
     source: the simulated `arena` (camera noise σ `camera_noise`, None: the preset's), or the
-    robot at `port` with its `camera`."""
+    robot at `port` with its `camera`, whose landmark `colours` are palette names separated by
+    commas (None: red, green, blue; a simulated camera sees the arena's)."""
     if (arena is None) == (port is None) or (port is not None and camera is None):
         raise InputError("give --arena ARENA, or --port URL and --camera URL")
+    if colours is not None and arena is not None:
+        raise InputError("--colours is for a robot's camera (--port); in simulation the "
+                         "colours are the arena's objects'")
     if arena is not None:
         truth = sim_truth(arena, seed, camera_noise)
         return truth.agent, truth.label, f"sim:{arena}"
-    return robot_agent(str(port), str(camera), speed), None, f"serial:{port}"
+    from controller.experiments.rigs import camera_features
+
+    features = camera_features(colours) if colours is not None else None
+    return robot_agent(str(port), str(camera), speed, features), None, f"serial:{port}"
 
 
 async def explore_run(out: Path, branching_points: int | None, seed: int,
@@ -134,7 +145,8 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
                       camera: str | None = None, speed: float = 1.0, progress: bool = False,
                       policy: str = "balanced", max_branching_points: int = 600,
                       view: str | None = None, camera_noise: float | None = None,
-                      stop_test: str | None = None, hidden: int = 8) -> EfsmDataset:
+                      stop_test: str | None = None, hidden: int = 8,
+                      colours: str | None = None) -> EfsmDataset:
     """Explore with on-line training (`controller.efsm.explore.online`), in the simulated
     `arena` or on the robot at `port` with its `camera` (training then runs in a worker
     process); the dataset is rewritten to `out` after every BP. `branching_points` None: until
@@ -143,7 +155,8 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
     `seed`. `view` HOST:PORT serves the live page (`controller.view`). `camera_noise`: the
     simulated camera's σ (None: the preset's). `stop_test`: the rule's test, clean | plateau
     (`controller.efsm.explore.prequential`; None: `DEFAULT_STOP_TEST`). `hidden`: the on-line
-    learner's hidden units, whose predictions the stopping rule scores."""
+    learner's hidden units, whose predictions the stopping rule scores. `colours`: the robot
+    camera's landmark colours (`exploration_rig`), the dataset's channels."""
     check_output_path(out)
     from controller.efsm.data.symbols import SymbolScheme
     from controller.efsm.explore.online import (
@@ -163,7 +176,7 @@ async def explore_run(out: Path, branching_points: int | None, seed: int,
     if test is None:
         raise InputError(f"--stop-test {stop_test!r}: expected one of {', '.join(RULE_TESTS)}")
     agent, labeller, source = exploration_rig(arena, port, camera, speed, seed,
-                                               camera_noise)
+                                               camera_noise, colours)
     meta = dataset_meta(agent, source, seed)
     chosen = make_policy(policy, seed, SymbolScheme.from_meta(meta))
     live = None

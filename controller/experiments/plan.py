@@ -95,6 +95,7 @@ async def plan(model_path: Path, goal: str = "green-reached", sim: str | None = 
     blank context (simulation only, no warm-up). Everything is checked before a wheel turns."""
     from controller.efsm.data.symbols import SymbolScheme, parse_goal
     from controller.efsm.models.modelfile import load_model
+    from controller.features import FeatureConfig
 
     if (sim is None) == (port is None) or (port is not None and camera is None):
         raise InputError("give --sim ARENA, or --port URL and --camera URL")
@@ -111,7 +112,13 @@ async def plan(model_path: Path, goal: str = "green-reached", sim: str | None = 
     except ValueError as exc:
         raise InputError(f"--goal: {exc}") from None
     truth = sim_truth(sim, seed) if sim is not None else None
-    agent = truth.agent if truth is not None else robot_agent(str(port), str(camera), speed)
+    # The model's channels are the colours the camera must tell apart, on a robot too.
+    features = FeatureConfig(colours=data.meta.channels)
+    if truth is not None and truth.agent.config.features.colours != features.colours:
+        raise InputError(f"--model {model_path} reads the colours {list(features.colours)}; "
+                         f"arena {sim!r} has {list(truth.agent.config.features.colours)}")
+    agent = truth.agent if truth is not None else robot_agent(str(port), str(camera), speed,
+                                                              features)
     start_pose = truth.pose() if truth is not None else None
     live = None
     if view is not None:

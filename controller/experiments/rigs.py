@@ -10,7 +10,7 @@ import asyncio
 import contextlib
 import logging
 import math
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -76,6 +76,7 @@ def build_rig(sim: str | None, settings: KheperaSettings, robot_given: bool, see
     if sim is None and settings.port is None:
         raise InputError("give exactly one of --sim ARENA or --port URL "
                          "(or `port` in the --config file)")
+    user_features = camera_features(settings.colours) if settings.colours else None
     if sim is not None:
         from drivers.sim import SimCamera, SimRobot
         from protocol.robot_model import load_robot_model
@@ -86,8 +87,9 @@ def build_rig(sim: str | None, settings: KheperaSettings, robot_given: bool, see
         model = load_robot_model(settings.robot) if robot_given else None
         world = World(load_arena(sim), model=model, seed=seed)
         sim_robot = SimRobot(world, seed=seed)
+        # As with the robot: colours set by the user beat the arena's.
         return Rig(sim_robot, SimCamera(world) if want_camera else None, f"sim:{sim}", world,
-                   features=arena_features(world.arena))
+                   features=user_features or arena_features(world.arena))
     from drivers.camera import OpenCVCamera
     from drivers.serial import SerialRobot
 
@@ -96,7 +98,26 @@ def build_rig(sim: str | None, settings: KheperaSettings, robot_given: bool, see
     serial_robot = SerialRobot(port, model=settings.robot, baud=settings.baud,
                                timeout=settings.reply_timeout_s, retries=settings.retries)
     camera = OpenCVCamera(settings.camera) if settings.camera is not None else None
-    return Rig(serial_robot, camera, port)
+    return Rig(serial_robot, camera, port, features=user_features)
+
+
+def camera_features(colours: Sequence[str] | str) -> FeatureConfig:
+    """The camera's colours as a user names them (palette names, `protocol.palette`; a list or
+    "red,yellow,green,blue"), in the order given: red, green and blue alone keep the
+    dominance rule, any other set is classified by hue. `InputError` names a bad entry."""
+    from pydantic import ValidationError
+
+    from controller.features import FeatureConfig
+
+    names = [c.strip() for c in colours.split(",")] if isinstance(colours, str) else \
+        list(colours)
+    if not names or any(not c for c in names):
+        raise InputError(f"colours: expected palette names separated by commas, got "
+                         f"{colours!r}")
+    try:
+        return FeatureConfig(colours=tuple(names))
+    except ValidationError as exc:
+        raise InputError(str(exc.errors()[0]["msg"]).removeprefix("Value error, ")) from None
 
 
 def arena_features(arena: Arena) -> FeatureConfig:

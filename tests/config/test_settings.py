@@ -205,3 +205,36 @@ def test_a_bad_password_is_not_echoed(write_toml: WriteToml) -> None:
     with pytest.raises(ConfigError, match=r"mqtt\.password") as info:
         load_settings(path, {})
     assert "12345678" not in str(info.value)
+
+
+def test_camera_colours_from_a_toml_list_or_commas_in_the_environment(
+        write_toml: WriteToml, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = write_toml('colours = ["red", "yellow", "green", "blue"]\n')
+    assert load_settings(path).colours == ("red", "yellow", "green", "blue")
+    monkeypatch.setenv("KHEPERA_COLOURS", "orange, cyan")
+    assert load_settings(path).colours == ("orange", "cyan")
+    monkeypatch.delenv("KHEPERA_COLOURS")
+    assert load_settings(write_toml("")).colours is None  # unset: the default camera
+
+
+@pytest.mark.parametrize(("text", "named"), [
+    ('colours = ["red", "purple"]', "unknown colour 'purple'"),
+    ('colours = ["red", "red"]', "names a colour twice"),
+    ("colours = []", "at least one colour"),
+])
+def test_bad_camera_colours_are_named(write_toml: WriteToml, text: str, named: str) -> None:
+    with pytest.raises(ConfigError, match=f"colours.*{named}"):
+        load_settings(write_toml(text + "\n"))
+
+
+def test_a_robots_rig_gets_the_configured_colours() -> None:
+    from controller.config import KheperaSettings
+    from controller.experiments.rigs import build_rig
+    from controller.features import FeatureConfig, HueThreshold
+
+    settings = KheperaSettings(port="/dev/null", colours=("red", "yellow", "blue"))
+    rig = build_rig(None, settings, robot_given=False, seed=0, want_camera=False)
+    assert rig.features == FeatureConfig(colours=("red", "yellow", "blue"))
+    assert isinstance(rig.features.rule("yellow"), HueThreshold)  # not red by dominance
+    default = build_rig(None, KheperaSettings(port="/dev/null"), False, 0, False)
+    assert default.features is None  # the controller's default red, green and blue

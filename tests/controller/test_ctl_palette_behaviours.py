@@ -57,3 +57,11 @@ async def test_approach_of_a_colour_the_camera_lacks_is_named() -> None:
                                              "orange"):
             await ControlLoop(rig.robot, behaviour, camera=rig.camera, open_drivers=False,
                               features=rig.features).run(steps=5)
+
+
+def test_colours_set_by_the_user_beat_the_arenas(tmp_path: Path) -> None:
+    path = tmp_path / "posts.json"
+    path.write_text(two_posts("posts").model_dump_json())
+    settings = KheperaSettings(colours=("orange", "red", "green"))
+    rig = build_rig(str(path), settings, robot_given=False, seed=0, want_camera=False)
+    assert rig.features == FeatureConfig(colours=("orange", "red", "green"))

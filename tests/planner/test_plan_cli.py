@@ -47,3 +47,23 @@ def test_plan_execute_json_reports_what_happened(tmp_path: Path) -> None:
     assert all(s["symbol"] != "G" for s in steps[:-1])
     assert out["optimal_distance"] > 0
     assert out["distance"] <= 1.1 * out["optimal_distance"]
+
+
+def test_a_model_of_other_colours_than_the_arenas_is_refused(tmp_path: Path) -> None:
+    cli = CliRunner()
+    arena = json.loads((Path(__file__).parents[2] / "sim_backend" / "arenas" /
+                        "efsm.json").read_text())
+    arena["objects"][0].update(colour="yellow", name="1 yellow")
+    yellow = tmp_path / "yellow.json"
+    yellow.write_text(json.dumps(arena))
+    data, model = tmp_path / "d.json", tmp_path / "m.pt"
+    for args in (["efsm", "synth", "--out", str(data), "--branching-points", "30"],
+                 ["efsm", "train", "--data", str(data), "--iterations", "20", "--out",
+                  str(model)]):
+        result = cli.invoke(app, args)
+        assert result.exit_code == 0, result.output
+    result = cli.invoke(app, ["plan", "--model", str(model), "--sim", str(yellow),
+                              "--goal", "green-reached"])
+    assert result.exit_code != 0
+    assert "reads the colours ['red', 'green', 'blue']" in result.output
+    assert "['yellow', 'green', 'blue']" in result.output
