@@ -1,7 +1,7 @@
 """Scaling benchmark (issue 15): generated arenas end to end, one JSON line per arena.
 
 Run: nice -n 10 .venv/bin/python bench/scale.py [--landmarks 3 5 10 10] [--colours 3 3 3 10]
-[--seed 1] [--max-bps 600 | --max-bps 600 600 400 600] [--bps B] [--hidden 32] [--goals 60]
+[--seeds 1 [2 ...]] [--max-bps 600 | --max-bps 600 600 400 600] [--bps B] [--hidden 32] [--goals 60]
 [--horizon 10] [--out DIR] [--jsonl FILE] [--figures DIR]; or `--from-jsonl FILE [--figures
 DIR]`: redraw only.
 
@@ -9,6 +9,10 @@ The arenas: by default the issue's four, N = 3, 5, 10 with K = 3 and N = 10 with
 ten-colour palette, `protocol.palette`). `--landmarks` alone gives those N with K = 3;
 `--colours` one value for all arenas or one per arena (`--landmarks 10 --colours 10`: the
 N = 10, K = 10 arena alone).
+
+Each seed is another layout of every arena as well as another run (all arenas of the first
+seed, then of the next); with more than one, the summary line's `across_seeds` and the figures
+give each arena's mean and min–max over the seeds.
 
 Per arena (`controller.experiments.scale.scale_arena`): generate and validate, explore with the
 stopping rule (ceiling --max-bps, one value for all or one per arena; --bps: a fixed
@@ -40,7 +44,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--landmarks", type=int, nargs="+")
     p.add_argument("--colours", type=int, nargs="+")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seeds", type=int, nargs="+", default=[1])
     p.add_argument("--max-bps", type=int, nargs="+", default=[600])
     p.add_argument("--bps", type=int,
                    help="a fixed exploration budget instead of the stopping rule")
@@ -72,8 +76,9 @@ def main() -> None:
     size = ScaleSize(horizon=a.horizon, goals=a.goals, bps=a.bps, hidden=a.hidden)
     arenas = list(zip(landmarks, colours, ceilings, strict=True))
     lines = []
-    for line in run_scale(arenas, a.seed, a.out, size,
-                          on_stage=lambda text: print(text, file=sys.stderr, flush=True)):
+    runs = (line for seed in a.seeds for line in run_scale(
+        arenas, seed, a.out, size, on_stage=lambda text: print(text, file=sys.stderr, flush=True)))
+    for line in runs:
         line["load"] = os.getloadavg()
         lines.append(line)
         text = json.dumps(line)

@@ -202,8 +202,42 @@ def run_scale(arenas: Sequence[tuple[int, int, int]], seed: int, out: Path,
                                           replace(size, max_bps=max_bps), on_stage))
 
 
+def spread(values: Sequence[float | None]) -> dict[str, float | int] | None:
+    """Mean, min and max of the values that are there (None: none is), and how many."""
+    there = [float(v) for v in values if v is not None]
+    if not there:
+        return None
+    return {"mean": sum(there) / len(there), "min": min(there), "max": max(there),
+            "n": len(there)}
+
+
+def across_seeds(lines: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (N, K), the seeds' lines side by side: each model's symbol accuracy per horizon,
+    the ceiling, the BPs and the planning numbers as mean, min and max over the seeds (each
+    seed is another layout as well as another run), in the order the (N, K) first appear."""
+    groups: dict[tuple[int, int], list[dict[str, Any]]] = {}
+    for line in lines:
+        groups.setdefault((line["N"], line["K"]), []).append(line)
+    out = []
+    for (n, k), group in groups.items():
+        horizons = sorted({h for line in group for h in line["accuracy"]["elman"]}, key=int)
+        out.append({
+            "N": n, "K": k, "seeds": [line["seed"] for line in group],
+            "bps": spread([line["bps"] for line in group]),
+            "accuracy": {name: {h: spread([line["accuracy"][name].get(h, {}).get("mean")
+                                           for line in group]) for h in horizons}
+                         for name in MODELS},
+            "ceiling": {h: spread([(line.get("ceiling") or {}).get(h) for line in group])
+                        for h in horizons},
+            "planning_success": spread([line["planning"]["success_rate"] for line in group]),
+            "median_ratio": spread([line["planning"]["median_ratio"] for line in group]),
+        })
+    return out
+
+
 def summary(lines: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """The last line: per arena the headline numbers, and the total seconds."""
+    """The last line: per arena the headline numbers, the total seconds and, when an arena
+    ran with several seeds, `across_seeds`."""
     def row(line: dict[str, Any]) -> dict[str, Any]:
         el = line["accuracy"]["elman"]
         last = str(line["horizon"])
@@ -213,5 +247,10 @@ def summary(lines: Sequence[dict[str, Any]]) -> dict[str, Any]:
                 "planning_success": line["planning"]["success_rate"],
                 "median_ratio": line["planning"]["median_ratio"],
                 "goals_met": line["goals_met"], "seconds": line["seconds"]["total"]}
-    return {"summary": [row(line) for line in lines],
-            "seconds": round(sum(line["seconds"]["total"] for line in lines), 1)}
+    out: dict[str, Any] = {
+        "summary": [row(line) for line in lines],
+        "seconds": round(sum(line["seconds"]["total"] for line in lines), 1)}
+    seeded = across_seeds(lines)
+    if any(len(group["seeds"]) > 1 for group in seeded):
+        out["across_seeds"] = seeded
+    return out

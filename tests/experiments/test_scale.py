@@ -95,3 +95,42 @@ def test_goals_met_at_the_bars() -> None:
     assert met == {"elman_h1_h5_ge_0.90": False, "elman_all_ge_0.95": False,
                    "elman_h10_ge_0.80": False, "planning_success_ge_0.95": False,
                    "median_ratio_le_1.05": False}
+
+
+def fake_line(n: int, k: int, seed: int, elman: list[float], bps: int,
+              success: float, ratio: float | None) -> dict[str, Any]:
+    def acc(values: list[float]) -> dict[str, dict[str, float]]:
+        return {str(h): {"mean": v, "lo": v - 0.05, "hi": v + 0.05}
+                for h, v in enumerate(values, 1)}
+    return {"N": n, "K": k, "seed": seed, "bps": bps, "max_bps": 600, "stopped_by": "rule",
+            "true_graph": {"states": 3 * n}, "test_graph_states": 3 * n,
+            "accuracy": {name: acc([v / (2 if name == "lookup" else 1) for v in elman])
+                         for name in MODELS},
+            "ceiling": {str(h): 0.99 for h in range(1, len(elman) + 1)},
+            "history_ceiling": {str(h): 0.99 for h in range(1, len(elman) + 1)},
+            "planning": {"success_rate": success, "median_ratio": ratio},
+            "horizon": len(elman), "stopped_by_rule": True, "goals_met": {},
+            "seconds": {"total": 1.0}}
+
+
+def test_across_seeds_gives_each_arenas_mean_and_range(tmp_path: Path) -> None:
+    from controller.experiments.scale import across_seeds
+
+    lines = [fake_line(10, 3, 1, [0.9, 0.8], 400, 1.0, 1.0),
+             fake_line(5, 3, 1, [1.0, 1.0], 300, 1.0, 1.0),
+             fake_line(10, 3, 2, [0.7, 0.5], 500, 0.9, None),
+             fake_line(10, 3, 3, [0.8, 0.5], 330, 0.95, 1.2)]
+    groups = across_seeds(lines)
+    assert [(g["N"], g["K"], g["seeds"]) for g in groups] == [(10, 3, [1, 2, 3]),
+                                                              (5, 3, [1])]
+    ten = groups[0]
+    assert ten["accuracy"]["elman"]["1"] == pytest.approx({"mean": 0.8, "min": 0.7,
+                                                           "max": 0.9, "n": 3})
+    assert ten["accuracy"]["lookup"]["2"]["mean"] == pytest.approx((0.4 + 0.25 + 0.25) / 3)
+    assert ten["bps"] == pytest.approx({"mean": 410, "min": 330, "max": 500, "n": 3})
+    # a seed without a median ratio (no plan succeeded) is left out, and counted out
+    assert ten["median_ratio"] == pytest.approx({"mean": 1.1, "min": 1.0, "max": 1.2, "n": 2})
+    assert summary(lines)["across_seeds"] == groups
+    assert "across_seeds" not in summary(lines[:2])  # one seed per arena: nothing to add
+    paths = draw_scale(lines, tmp_path)  # the seeds drawn as mean and range
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
