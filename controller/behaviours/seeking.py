@@ -49,17 +49,23 @@ class Approach(Behaviour):
     8,000 steps without moving. Committed for a while, avoidance has the time to move the
     robot on. (Searching towards the side the target was last seen instead livelocked too:
     a far target at the frame's edge beyond an obstacle, avoidance turning left and the
-    search right, in two generated arenas the old search passed.)"""
+    search right, in two generated arenas the old search passed.)
+
+    A search that turns a full turn (by odometry) without the target in sight hands the wheels
+    to avoidance for `relocate_steps` steps, then searches again: turning on the spot cannot
+    change what hides the target. (Generated arena N = 5, seed 2: the robot stood 17 mm from a
+    post that covered the red target 800 mm beyond it, and turned on the spot for 8,000
+    steps; bench/RESULTS.md, issue 15, round 8.)"""
 
     name = "approach"
 
     def __init__(self, model: RobotModel, colour: str = "red", cruise_mm_s: float | None = None,
                  reached: float = REACHED_FRACTION, gain_rad_s: float = 2.0,
                  search_rad_s: float = 1.0, avoid_mm: float | None = None,
-                 avoid_steps: int = 20) -> None:
+                 avoid_steps: int = 20, relocate_steps: int = 40) -> None:
         super().__init__(model)
         self.ir = IRGeometry(model)
-        self.avoid_steps = avoid_steps
+        self.avoid_steps, self.relocate_steps = avoid_steps, relocate_steps
         self.avoid_mm = avoid_mm if avoid_mm is not None else 0.5 * model.ir.range_mm
         self.avoid = Braitenberg(model, cruise_mm_s)
         if colour not in PALETTE_NAMES:
@@ -73,6 +79,7 @@ class Approach(Behaviour):
     def reset(self) -> None:
         self._reached = False
         self._avoiding = 0  # avoidance steps still committed
+        self._search_from: float | None = None  # heading (odometry) where the search began
 
     @property
     def done(self) -> bool:
@@ -99,7 +106,14 @@ class Approach(Behaviour):
             # Before avoidance: turning on the spot cannot hit anything, and avoiding an
             # obstacle that is the target itself, out of view beside the robot, kept the robot
             # circling it for the whole segment (efsm arena, held-out seed 5010).
+            if self._search_from is None:
+                self._search_from = obs.pose.theta
+            elif abs(obs.pose.theta - self._search_from) >= 2 * math.pi:
+                self._search_from = None  # a full turn saw nothing: move, then look again
+                self._avoiding = self.relocate_steps - 1
+                return self.avoid.step(obs)
             return _spin(self.model, self.search)
+        self._search_from = None
         ahead = self.ir.nearest_ahead(obs.proximity)
         side = self.ir.nearest_side(obs.proximity)
         if (ahead is not None and ahead < self.avoid_mm) or \

@@ -159,6 +159,38 @@ async def test_approach_goes_round_a_post_between_it_and_the_target(tmp_path: Pa
     assert world.collisions == 0
 
 
+def hidden_target_arena(tmp_path: Path) -> str:
+    """The room `bench/scale.py` generated for N = 5, K = 3, seed 2 (1.9 × 1.25 m), its two
+    landmarks that matter: the green post at (973, 1044) and red 800 mm beyond it."""
+    objects = [(1, "2 green", 972.8, 1043.9, [30, 200, 40]), (2, "5 red", 231.7, 831.5,
+               [220, 30, 30])]
+    corners = [(0.0, 0.0), (1900.0, 0.0), (1900.0, 1250.0), (0.0, 1250.0)]
+    arena = {
+        "version": 1, "name": "hidden-target", "robot": "khepera2",
+        "walls": [{"x1": a[0], "y1": a[1], "x2": b[0], "y2": b[1]}
+                  for a, b in zip(corners, corners[1:] + corners[:1], strict=True)],
+        "objects": [{"id": i, "name": n, "x": x, "y": y, "radius": 20.0, "height": 60.0,
+                     "colour": c} for i, n, x, y, c in objects],
+        "start": {"x": 150.0, "y": 75.0, "theta_deg": 0.0}}
+    path = tmp_path / "hidden-target.json"
+    path.write_text(json.dumps(arena))
+    return str(path)
+
+
+@pytest.mark.parametrize("heading_deg", [0, 90, 200])
+async def test_approach_moves_when_a_post_beside_it_hides_the_target(tmp_path: Path,
+                                                                     heading_deg: int) -> None:
+    """17 mm from the post, which covers red (at 197°) from here: a search turning on the spot
+    never sees red, and an exploration turned there for 8,000 steps. After a full turn the
+    robot moves away, and the next search finds red."""
+    world, track, behaviour = await drive(hidden_target_arena(tmp_path), "approach-red",
+                                          4000, 0, (1030.7, 1073.0, math.radians(heading_deg)),
+                                          camera=True)
+    assert behaviour.done and track.phases[-1] == "reached"
+    assert object_distance(world, "red") < 200
+    assert world.collisions == 0
+
+
 # Near red (the first landmark of the EFSM room); the other two are green and blue.
 FIND_ANOTHER_STARTS = [(0, (620.0, 220.0, 0.0)), (1, (980.0, 220.0, math.pi))]
 
