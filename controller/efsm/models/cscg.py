@@ -29,7 +29,11 @@ _TINY = 1e-300  # guards a division by a belief that a wrong model drove to zero
 
 @dataclass(frozen=True)
 class CscgConfig:
-    clones_per_symbol: int = 8
+    #: 16, not 8: on four generated N = 10, K = 3 layouts (bench/scale.py seeds 1-4) 16 clones
+    #: gave h5 0.79 / 0.91 / 0.61 / 0.76 against 8's 0.73 / 0.81 / 0.65 / 0.70; at N = 3 the two
+    #: are equal (bench/RESULTS.md, issue 15, round 8). Choosing by the likelihood of the run's
+    #: last fifth picked 32, 8 and 8 there: no better than either.
+    clones_per_symbol: int = 16
     pseudocount: float = 2e-3
     em_iterations: int = 200
     viterbi_iterations: int = 10
