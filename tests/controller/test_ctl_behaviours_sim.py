@@ -124,24 +124,31 @@ async def test_approach_turns_to_a_target_beside_it_instead_of_circling_it() -> 
     assert world.collisions == 0
 
 
-def post_and_target_arena(tmp_path: Path) -> str:
-    """The room `bench/scale.py` generated for N = 3, K = 3, seed 1 (1.5 × 1 m): green post at
-    (949, 249), blue beyond it at (1262, 601), red at (650, 793)."""
-    objects = [(1, "1 green", 949.3, 249.0, [30, 200, 40]), (2, "2 red", 650.0, 793.2,
-               [220, 30, 30]), (3, "3 blue", 1261.5, 600.8, [30, 60, 220])]
-    corners = [(0.0, 0.0), (1500.0, 0.0), (1500.0, 1000.0), (0.0, 1000.0)]
+def room_arena(tmp_path: Path, name: str, width: float, height: float,
+               objects: list[tuple[int, str, float, float, list[int]]], **look: object) -> str:
+    """A rectangular room of posts (id, name, x, y, RGB; radius 20, height 60) as a file."""
+    corners = [(0.0, 0.0), (width, 0.0), (width, height), (0.0, height)]
     arena = {
-        "version": 1, "name": "post-and-target", "robot": "khepera2", "wall_height": 50.0,
-        "wall_colour": [150, 150, 150], "floor_colour": [90, 90, 90],
-        "background_colour": [200, 200, 200],
+        "version": 1, "name": name, "robot": "khepera2", **look,
         "walls": [{"x1": a[0], "y1": a[1], "x2": b[0], "y2": b[1], "reflectivity": 1.0}
                   for a, b in zip(corners, corners[1:] + corners[:1], strict=True)],
         "objects": [{"id": i, "name": n, "x": x, "y": y, "radius": 20.0, "height": 60.0,
                      "colour": c, "reflectivity": 1.0} for i, n, x, y, c in objects],
         "lamps": [], "start": {"x": 150.0, "y": 75.0, "theta_deg": 0.0}}
-    path = tmp_path / "post-and-target.json"
+    path = tmp_path / f"{name}.json"
     path.write_text(json.dumps(arena))
     return str(path)
+
+
+def post_and_target_arena(tmp_path: Path) -> str:
+    """The room `bench/scale.py` generated for N = 3, K = 3, seed 1 (1.5 × 1 m): green post at
+    (949, 249), blue beyond it at (1262, 601), red at (650, 793)."""
+    return room_arena(tmp_path, "post-and-target", 1500.0, 1000.0,
+                      [(1, "1 green", 949.3, 249.0, [30, 200, 40]),
+                       (2, "2 red", 650.0, 793.2, [220, 30, 30]),
+                       (3, "3 blue", 1261.5, 600.8, [30, 60, 220])],
+                      wall_height=50.0, wall_colour=[150, 150, 150], floor_colour=[90, 90, 90],
+                      background_colour=[200, 200, 200])
 
 
 @pytest.mark.parametrize("heading_deg", [0, 15, 52, 180])
@@ -162,19 +169,9 @@ async def test_approach_goes_round_a_post_between_it_and_the_target(tmp_path: Pa
 def hidden_target_arena(tmp_path: Path) -> str:
     """The room `bench/scale.py` generated for N = 5, K = 3, seed 2 (1.9 × 1.25 m), its two
     landmarks that matter: the green post at (973, 1044) and red 800 mm beyond it."""
-    objects = [(1, "2 green", 972.8, 1043.9, [30, 200, 40]), (2, "5 red", 231.7, 831.5,
-               [220, 30, 30])]
-    corners = [(0.0, 0.0), (1900.0, 0.0), (1900.0, 1250.0), (0.0, 1250.0)]
-    arena = {
-        "version": 1, "name": "hidden-target", "robot": "khepera2",
-        "walls": [{"x1": a[0], "y1": a[1], "x2": b[0], "y2": b[1]}
-                  for a, b in zip(corners, corners[1:] + corners[:1], strict=True)],
-        "objects": [{"id": i, "name": n, "x": x, "y": y, "radius": 20.0, "height": 60.0,
-                     "colour": c} for i, n, x, y, c in objects],
-        "start": {"x": 150.0, "y": 75.0, "theta_deg": 0.0}}
-    path = tmp_path / "hidden-target.json"
-    path.write_text(json.dumps(arena))
-    return str(path)
+    return room_arena(tmp_path, "hidden-target", 1900.0, 1250.0,
+                      [(1, "2 green", 972.8, 1043.9, [30, 200, 40]),
+                       (2, "5 red", 231.7, 831.5, [220, 30, 30])])
 
 
 @pytest.mark.parametrize("heading_deg", [0, 90, 200])
