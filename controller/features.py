@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from drivers.base import Frame
 from protocol.palette import PALETTE_NAMES, landmark_colour
@@ -135,6 +135,21 @@ class FeatureConfig(BaseModel):
                 raise ValueError(f"thresholds.{c}: the dominance rule is for "
                                  f"{', '.join(COLOURS)} only; give {c} a hue rule")
         return self
+
+    @classmethod
+    def named(cls, colours: str | Iterable[str]) -> FeatureConfig:
+        """The camera's colours as a user names them: palette names in a list or separated by
+        commas ("red,yellow,green,blue"), in that order (red, green and blue alone keep the
+        dominance rule, any other set is classified by hue). `ValueError` names a bad entry."""
+        names = tuple(c.strip() for c in colours.split(",")) if isinstance(colours, str) \
+            else tuple(colours)
+        if not names:
+            raise ValueError("name at least one colour; leave them out for red, green, blue")
+        try:
+            return cls(colours=names)
+        except ValidationError as exc:  # the message without pydantic's and the field's prefix
+            message = str(exc.errors()[0]["msg"]).removeprefix("Value error, ")
+            raise ValueError(message.removeprefix("colours: ")) from None
 
     @classmethod
     def for_colours(cls, colours: Iterable[str]) -> FeatureConfig:

@@ -29,7 +29,6 @@ from pydantic_settings import (
 
 from controller.behaviours import BEHAVIOURS
 from protocol.errors import KheperaError
-from protocol.palette import PALETTE_NAMES
 from protocol.robot_model import RobotModelError, load_robot_model
 
 VERSION: Literal[1] = 1
@@ -173,24 +172,13 @@ class KheperaSettings(BaseSettings):
 
     @field_validator("colours", mode="before")
     @classmethod
-    def _colours_text(cls, colours: object) -> object:
-        if isinstance(colours, str):
-            return tuple(c.strip() for c in colours.split(","))
-        return colours
+    def _colours(cls, colours: object) -> object:
+        """Checked as the camera will read them (`FeatureConfig.named`)."""
+        if colours is None or not isinstance(colours, str | list | tuple):
+            return colours  # None, or a type error pydantic names
+        from controller.features import FeatureConfig
 
-    @field_validator("colours")
-    @classmethod
-    def _colours(cls, colours: tuple[str, ...] | None) -> tuple[str, ...] | None:
-        if colours is None:
-            return None
-        if not colours:
-            raise ValueError("must name at least one colour; leave it out for red, green, blue")
-        for c in colours:
-            if c not in PALETTE_NAMES:
-                raise ValueError(f"unknown colour {c!r}; known: {', '.join(PALETTE_NAMES)}")
-        if len(set(colours)) != len(colours):
-            raise ValueError(f"{list(colours)} names a colour twice")
-        return colours
+        return FeatureConfig.named(colours).colours
 
     @field_validator("behaviour")
     @classmethod

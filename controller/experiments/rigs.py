@@ -102,22 +102,13 @@ def build_rig(sim: str | None, settings: KheperaSettings, robot_given: bool, see
 
 
 def camera_features(colours: Sequence[str] | str) -> FeatureConfig:
-    """The camera's colours as a user names them (palette names, `protocol.palette`; a list or
-    "red,yellow,green,blue"), in the order given: red, green and blue alone keep the
-    dominance rule, any other set is classified by hue. `InputError` names a bad entry."""
-    from pydantic import ValidationError
-
+    """`FeatureConfig.named(colours)`, a bad name an `InputError` (a user's option)."""
     from controller.features import FeatureConfig
 
-    names = [c.strip() for c in colours.split(",")] if isinstance(colours, str) else \
-        list(colours)
-    if not names or any(not c for c in names):
-        raise InputError(f"colours: expected palette names separated by commas, got "
-                         f"{colours!r}")
     try:
-        return FeatureConfig(colours=tuple(names))
-    except ValidationError as exc:
-        raise InputError(str(exc.errors()[0]["msg"]).removeprefix("Value error, ")) from None
+        return FeatureConfig.named(colours)
+    except ValueError as exc:
+        raise InputError(f"colours: {exc}") from None
 
 
 def arena_features(arena: Arena) -> FeatureConfig:

@@ -172,15 +172,12 @@ class KheperaRLEnv(gym.Env[npt.NDArray[np.float32], np.int64]):
         command = WheelCommand(*self._commands[self._action]) if self._action is not None \
             else WheelCommand(0, 0)
         phase = Action(self._action).name.lower() if self._action is not None else "reset"
-        missed = self._stepper.missed if self._stepper is not None else 0
-        record = StepRecord(self._sensed.obs, command, "gymnasium agent", phase, missed)
-        build = step_snapshot(record, self.pose(), frame=self._sensed.frame.copy())
-        if self._probe is None:  # the pose drawn is odometry from `start`, not the truth
-            inner = build
-
-            def build() -> dict[str, Any]:
-                return {**inner(), "pose_kind": "odometry"}
-        self._page.publish(build)
+        assert self._stepper is not None
+        record = StepRecord(self._sensed.obs, command, "gymnasium agent", phase,
+                            self._stepper.missed)
+        # without the probe the pose drawn is odometry from `start`, not the truth
+        self._page.publish(step_snapshot(record, self.pose(), frame=self._sensed.frame.copy(),
+                                         pose_kind="true" if self._probe else "odometry"))
         frame_s = 1.0 / self.metadata["render_fps"]
         wait = self._shown_at + frame_s - time.monotonic()
         if wait > 0:

@@ -37,12 +37,13 @@ def _stderr(line: str) -> None:
 
 
 def step_snapshot(record: StepRecord, pose: Pose3 | None, decision: Any = None,
-                  frame: Frame | None = None) -> Builder:
-    """The page's snapshot of one step, built when a page asks: the step, the camera frame
-    (`frame`, else the observation's) and an RL decision's Q-values if there is one."""
+                  frame: Frame | None = None, pose_kind: str = "true") -> Builder:
+    """The page's snapshot of one step, built when a page asks: the step with `pose` (of
+    `pose_kind`; None: the record's odometry), the camera frame (`frame`, else the
+    observation's) and an RL decision's Q-values if there is one."""
 
     def build() -> Json:
-        out = step_json(record, pose)
+        out = step_json(record, pose, pose_kind)
         out["frame"] = frame_json(frame if frame is not None else record.obs.frame)
         if (rl := rl_json(decision)) is not None:
             out["rl"] = rl

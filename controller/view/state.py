@@ -60,14 +60,16 @@ def frame_json(frame: np.ndarray[Any, Any] | None) -> Json | None:
             "rgb": base64.b64encode(rgb.tobytes()).decode("ascii")}
 
 
-def step_json(record: StepRecord, true_pose: tuple[float, float, float] | None) -> Json:
-    """One control step. `true_pose` (the simulator's) is drawn; without it, odometry is."""
+def step_json(record: StepRecord, pose: tuple[float, float, float] | None,
+              pose_kind: str = "true") -> Json:
+    """One control step. `pose` (the simulator's, of `pose_kind`) is drawn; without it, the
+    record's odometry is."""
     obs = record.obs
     odo = [obs.pose.x, obs.pose.y, obs.pose.theta]
     out: Json = {
         "type": "step", "t": obs.time, "step": obs.step,
-        "pose": list(true_pose) if true_pose is not None else odo,
-        "pose_kind": "true" if true_pose is not None else "odometry", "odometry": odo,
+        "pose": list(pose) if pose is not None else odo,
+        "pose_kind": pose_kind if pose is not None else "odometry", "odometry": odo,
         "ir": list(obs.proximity), "encoders": list(obs.encoders),
         "command": [record.command.left, record.command.right],
         "behaviour": record.behaviour, "phase": record.phase, "missed": record.missed,

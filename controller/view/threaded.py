@@ -66,11 +66,6 @@ class ThreadedView:
         if self._hub is not None and not self._loop.is_closed():
             self._loop.call_soon_threadsafe(self._hub.publish, builder)
 
-    @property
-    def pages(self) -> int:
-        """Pages connected now."""
-        return self._server.pages if self._server is not None else 0
-
     def close(self) -> None:
         """Stop serving (open pages see the socket close) and end the thread. Idempotent."""
         if self._loop.is_closed():
