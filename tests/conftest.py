@@ -66,16 +66,26 @@ T = TypeVar("T")
 # A real-time test (one that calls `on_time`) asserts what holds only while the machine gives
 # the processes their deadlines. Whether it did is decided by an independent probe, never by
 # the result under test: `TimingProbe` is a separate process that, while the test runs, sleeps
-# PROBE_INTERVAL_S again and again (its worst oversleep: is a waiting process woken on time?)
-# and after each sleep counts the runnable processes of the whole machine (Linux
-# /proc/stat `procs_running`: is there a core for each process that wants one?). It shares
-# nothing with the code under test (no event loop, no GIL, and a slow regression of ours
-# does not add runnable processes), so a clock that sleeps too long or a blocked event loop
-# cannot make the probe late, and FAILS. A run during which the probe overslept by more than
-# `max_lateness_s`, or saw on average more runnable processes than the cores plus the
-# test's own `own_processes` (and the probe), is repeated; after `attempts` such runs the
-# test is skipped, with the probe's numbers as the reason. (A probe timing its own CPU work
-# is no measure: the scheduler favours a process that mostly sleeps.)
+# PROBE_INTERVAL_S again and again (is a waiting process woken on time?), after each sleep
+# counts the runnable processes of the whole machine (Linux /proc/stat `procs_running`: is
+# there a core for each process that wants one?), and over the run reads the CPU time the
+# hypervisor took from this virtual machine (/proc/stat's `steal`). It shares nothing with
+# the code under test (no event loop, no GIL; a slow regression of ours neither adds
+# runnable processes nor steals time, and the scheduler wakes a process that mostly sleeps
+# ahead of busy ones), so a clock that sleeps too long or a blocked event loop cannot make
+# the probe late, and FAILS. A run is repeated when, during it, the probe
+#   - overslept once by more than `max_lateness_s` (one long stall), or
+#   - overslept by more than PROBE_LATE_S in more than `max_late_share` of its sleeps (many
+#     short ones: 20 stalls of 15 ms miss 20 deadlines of the 12.5 ms serial test and never
+#     make one 20 ms oversleep), or
+#   - saw more of the machine's CPU time stolen than `max_steal`, or
+#   - saw on average more runnable processes than the cores plus the test's own
+#     `own_processes` (and the probe);
+# after `attempts` such runs the test is skipped, with the probe's numbers as the reason.
+# Measured on this 2-core VM (5 ms sleeps, 10 s): idle, beside the serial test, beside two
+# busy loops and a niced one, no sleep overslept by 5 ms; beside four busy loops and a niced
+# one, 0.05 % did. (A probe timing its own CPU work is no measure: the scheduler favours a
+# process that mostly sleeps.)
 #
 # The session rule (`pytest_terminal_summary`, `pytest_sessionfinish`): the skip reasons of
 # real-time tests are always printed, and the run fails (exit code 1) when real-time tests
@@ -83,30 +93,43 @@ T = TypeVar("T")
 
 PROBE_INTERVAL_S = 0.005
 PROBE_MAX_LATENESS_S = 0.02
+PROBE_LATE_S = 0.005
+PROBE_MAX_LATE_SHARE = 0.002
+PROBE_MAX_STEAL = 0.01
 PROBE_OWN_PROCESSES = 2  # a test and the one helper (emulator, broker) it keeps busy
 _PROBE = """
 import select, sys, time
 
-def runnable():
+def stat():
+    running, steal, total = 0, 0, 0
     try:
-        with open("/proc/stat") as stat:
-            for line in stat:
-                if line.startswith("procs_running"):
-                    return int(line.split()[1]) - 1  # not the probe itself
-    except OSError:
+        with open("/proc/stat") as f:
+            for line in f:
+                if line.startswith("cpu "):
+                    ticks = [int(v) for v in line.split()[1:9]]  # user .. steal
+                    steal, total = ticks[7], sum(ticks)
+                elif line.startswith("procs_running"):
+                    running = int(line.split()[1]) - 1  # not the probe itself
+    except (OSError, ValueError, IndexError):
         pass
-    return 0
+    return running, steal, total
 
-interval, worst, samples, busy = float(sys.argv[1]), 0.0, 0, 0
+interval, late_s = float(sys.argv[1]), float(sys.argv[2])
+worst, samples, busy, late = 0.0, 0, 0, 0
+_, steal0, total0 = stat()
 print("ready", flush=True)
 while True:
     t0 = time.monotonic()
     if select.select([sys.stdin], [], [], interval)[0]:
         break
-    worst = max(worst, time.monotonic() - t0 - interval)
-    busy += runnable()
+    over = time.monotonic() - t0 - interval
+    worst = max(worst, over)
+    late += over > late_s
+    busy += stat()[0]
     samples += 1
-print(f"{worst:.6f} {samples} {busy / max(samples, 1):.3f}", flush=True)
+_, steal1, total1 = stat()
+stolen = (steal1 - steal0) / max(total1 - total0, 1)
+print(f"{worst:.6f} {samples} {busy / max(samples, 1):.3f} {late} {stolen:.6f}", flush=True)
 """
 
 
@@ -116,29 +139,42 @@ class ProbeResult:
     samples: int
     runnable: float  # mean runnable processes on the machine, the probe not counted
     wall_s: float
+    late: int = 0  # sleeps overslept by more than PROBE_LATE_S
+    steal: float = 0.0  # share of the machine's CPU time the hypervisor took
 
-    def kept_time(self, max_lateness_s: float, max_runnable: float) -> bool:
-        return self.worst_lateness_s <= max_lateness_s and self.runnable <= max_runnable
+    @property
+    def late_share(self) -> float:
+        return self.late / max(self.samples, 1)
+
+    def kept_time(self, max_lateness_s: float, max_runnable: float,
+                  max_late_share: float = PROBE_MAX_LATE_SHARE,
+                  max_steal: float = PROBE_MAX_STEAL) -> bool:
+        return self.worst_lateness_s <= max_lateness_s and self.runnable <= max_runnable \
+            and self.late_share <= max_late_share and self.steal <= max_steal
 
     def __str__(self) -> str:
-        return (f"overslept up to {self.worst_lateness_s * 1000:.1f} ms with "
-                f"{self.runnable:.1f} processes runnable on average")
+        return (f"overslept up to {self.worst_lateness_s * 1000:.1f} ms "
+                f"({self.late} of {self.samples} sleeps by more than "
+                f"{PROBE_LATE_S * 1000:g} ms) with {self.runnable:.1f} processes runnable on "
+                f"average and {self.steal:.1%} of the CPU time stolen")
 
 
 class TimingProbe:
     """`async with TimingProbe() as probe:` runs the probe process around the block;
     `probe.result` afterwards."""
 
-    def __init__(self, interval_s: float = PROBE_INTERVAL_S) -> None:
+    def __init__(self, interval_s: float = PROBE_INTERVAL_S, late_s: float = PROBE_LATE_S
+                 ) -> None:
         self.interval_s = interval_s
+        self.late_s = late_s
         self.result: ProbeResult | None = None
         self._process: asyncio.subprocess.Process | None = None
         self._t0 = 0.0
 
     async def __aenter__(self) -> TimingProbe:
         self._process = await asyncio.create_subprocess_exec(
-            sys.executable, "-c", _PROBE, str(self.interval_s), stdin=asyncio.subprocess.PIPE,
-            stdout=asyncio.subprocess.PIPE)
+            sys.executable, "-c", _PROBE, str(self.interval_s), str(self.late_s),
+            stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE)
         assert self._process.stdout is not None
         ready = await asyncio.wait_for(self._process.stdout.readline(), STARTUP_TIMEOUT_S)
         assert ready.strip() == b"ready", ready
@@ -150,17 +186,20 @@ class TimingProbe:
         assert process is not None and process.stdin is not None
         process.stdin.close()  # EOF ends the probe's loop
         out, _ = await asyncio.wait_for(process.communicate(), STARTUP_TIMEOUT_S)
-        worst, samples, share = out.split()
+        worst, samples, share, late, steal = out.split()
         self.result = ProbeResult(float(worst), int(samples), float(share),
-                                  time.monotonic() - self._t0)
+                                  time.monotonic() - self._t0, int(late), float(steal))
 
 
 async def on_time(run: Callable[[], Awaitable[T]], attempts: int = 3,
                   max_lateness_s: float = PROBE_MAX_LATENESS_S,
-                  own_processes: int = PROBE_OWN_PROCESSES) -> T:
+                  own_processes: int = PROBE_OWN_PROCESSES,
+                  max_late_share: float = PROBE_MAX_LATE_SHARE,
+                  max_steal: float = PROBE_MAX_STEAL) -> T:
     """`run()`'s result from the first of up to `attempts` runs during which the timing
-    probe kept time (oversleeping by at most `max_lateness_s`, no more runnable processes on
-    average than cores + `own_processes`); skipped when none did.
+    probe kept time (oversleeping by at most `max_lateness_s`, by more than PROBE_LATE_S in
+    at most `max_late_share` of its sleeps, at most `max_steal` of the CPU time stolen, no
+    more runnable processes on average than cores + `own_processes`); skipped when none did.
 
     The result is not looked at: the caller asserts on it, and a wrong result of a run with
     a punctual probe fails the test."""
@@ -170,12 +209,14 @@ async def on_time(run: Callable[[], Awaitable[T]], attempts: int = 3,
         async with TimingProbe() as probe:
             result = await run()
         assert probe.result is not None
-        if probe.result.kept_time(max_lateness_s, max_runnable):
+        if probe.result.kept_time(max_lateness_s, max_runnable, max_late_share, max_steal):
             return result
         late.append(probe.result)
     pytest.skip(f"the machine did not keep real time in {attempts} attempts: the timing "
                 f"probe {'; '.join(str(r) for r in late)} (limits: "
-                f"{max_lateness_s * 1000:g} ms late, {max_runnable} runnable)")
+                f"{max_lateness_s * 1000:g} ms late, {max_late_share:.1%} of sleeps "
+                f"{PROBE_LATE_S * 1000:g} ms late, {max_steal:.0%} stolen, "
+                f"{max_runnable} runnable)")
 
 
 REALTIME = "realtime"

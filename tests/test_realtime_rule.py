@@ -2,17 +2,24 @@
 
 - `on_time` retries and skips only when the independent timing probe was late; a run whose
   probe kept time returns its result, and a wrong result fails.
+- The probe counts many short stalls (the probe process stopped ten times for 10 ms) and
+  judges such a run late, however short its worst single oversleep.
 - At the end of the session the skip reasons of real-time tests are printed, and the session
   fails when they skipped more often than they ran.
 """
 
 from __future__ import annotations
 
+import asyncio
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from tests.conftest import TimingProbe
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -77,3 +84,25 @@ def test_as_many_runs_as_skips_pass_and_a_punctual_wrong_result_fails(tmp_path: 
     assert "real-time tests: 2 ran, 1 skipped; ok" in out, out
     assert "1 failed" in out and "test_kept_time_but_wrong" in out and "assert 42 == 41" in out
     assert done.returncode == 1
+
+
+async def test_the_probe_judges_many_short_stalls_late() -> None:
+    # Stop the probe process ten times for 10 ms, as a busy host stalls a virtual machine:
+    # however long one oversleep may be, the stalls are counted and the run is judged late.
+    async with TimingProbe() as probe:
+        assert probe._process is not None
+        pid = probe._process.pid
+        await asyncio.sleep(0.1)
+        for _ in range(10):
+            os.kill(pid, signal.SIGSTOP)
+            await asyncio.sleep(0.010)
+            os.kill(pid, signal.SIGCONT)
+            await asyncio.sleep(0.050)
+    result = probe.result
+    assert result is not None
+    assert result.late >= 8, result  # a stall that starts as a sleep ends can be shorter
+    assert not result.kept_time(max_lateness_s=10.0, max_runnable=99), result
+    assert result.kept_time(10.0, 99, max_late_share=1.0, max_steal=1.0)
+    assert 0.0 <= result.steal <= 1.0
+    assert "sleeps by more than 5 ms" in str(result) and "stolen" in str(result)
+
