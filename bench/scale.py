@@ -2,8 +2,12 @@
 
 Run: nice -n 10 .venv/bin/python bench/scale.py [--landmarks 3 5 10 10] [--colours 3 3 3 10]
 [--seeds 1 [2 ...]] [--max-bps 600 | --max-bps 600 600 400 600] [--bps B] [--hidden 32] [--goals 60]
-[--horizon 10] [--out DIR] [--jsonl FILE] [--figures DIR]; or `--from-jsonl FILE [--figures
-DIR]`: redraw only.
+[--horizon 10] [--out DIR] [--jsonl FILE] [--figures DIR] [--jobs 2]; or `--from-jsonl FILE
+[--figures DIR]`: redraw only.
+
+--jobs J runs J arenas at once, each in a process of its own on one core (default 2 on a
+machine of 2 cores or more, else 1); the lines are the same as with --jobs 1, seconds aside,
+and come in the arenas' order.
 
 The arenas: by default the issue's four, N = 3, 5, 10 with K = 3 and N = 10 with K = 10 (the
 ten-colour palette, `protocol.palette`). `--landmarks` alone gives those N with K = 3;
@@ -29,6 +33,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from pathlib import Path
 
 import _bench
@@ -56,6 +61,9 @@ def main() -> None:
     p.add_argument("--jsonl", type=Path, help="also append every line to this file")
     p.add_argument("--figures", type=Path, help="folder of the figures (default: --out)")
     p.add_argument("--from-jsonl", type=Path, help="only redraw the figures from this file")
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                   help="arenas run at once, one process and core each (default: 2 where "
+                        "there are 2 cores)")
     a = p.parse_args()
     figures = a.figures or a.out
     if a.from_jsonl is not None:
@@ -76,8 +84,11 @@ def main() -> None:
     size = ScaleSize(horizon=a.horizon, goals=a.goals, bps=a.bps, hidden=a.hidden)
     arenas = list(zip(landmarks, colours, ceilings, strict=True))
     lines = []
-    runs = (line for seed in a.seeds for line in run_scale(
-        arenas, seed, a.out, size, on_stage=lambda text: print(text, file=sys.stderr, flush=True)))
+    if a.jobs < 1:
+        p.error(f"--jobs {a.jobs}: at least 1")
+    t0 = time.perf_counter()
+    runs = run_scale(arenas, a.seeds, a.out, size, jobs=a.jobs,
+                     on_stage=lambda text: print(text, file=sys.stderr, flush=True))
     for line in runs:
         line["load"] = os.getloadavg()
         lines.append(line)
@@ -87,7 +98,8 @@ def main() -> None:
             a.jsonl.parent.mkdir(parents=True, exist_ok=True)
             with a.jsonl.open("a") as f:
                 f.write(text + "\n")
-    last = json.dumps(summary(lines))
+    last = json.dumps(summary(lines) | {"jobs": a.jobs,
+                                        "wall_seconds": round(time.perf_counter() - t0, 1)})
     print(last, flush=True)
     if a.jsonl is not None:
         with a.jsonl.open("a") as f:

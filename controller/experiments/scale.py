@@ -187,19 +187,54 @@ async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
     }
 
 
-def run_scale(arenas: Sequence[tuple[int, int, int]], seed: int, out: Path,
+def run_scale(arenas: Sequence[tuple[int, int, int]], seed: int | Sequence[int], out: Path,
               size: ScaleSize = ScaleSize(),
-              on_stage: Callable[[str], None] = lambda text: None
+              on_stage: Callable[[str], None] = lambda text: None, jobs: int = 1
               ) -> Iterator[dict[str, Any]]:
-    """`scale_arena` for each (landmarks, colours, max_bps) of `arenas` in turn, on one torch
-    thread (the other core belongs to someone else; a second thread only waits for it)."""
+    """`scale_arena` for each (landmarks, colours, max_bps) of `arenas` and each seed (all
+    arenas of the first seed, then of the next), on one torch thread each (a second thread
+    only waits for a busy core), the lines in that order.
+
+    `jobs` > 1 runs that many arenas at once, each in a spawned process of its own (one core
+    each; the arenas share nothing but `out`, whose files are named per arena). The lines are
+    the same as one after the other, seconds and load aside. The workers' stages go to
+    stderr; `on_stage` hears only when each arena is handed out."""
+    if jobs < 1:
+        raise ValueError(f"jobs must be at least 1, got {jobs}")
+    cases = [(arena, sd) for sd in ([seed] if isinstance(seed, int) else seed)
+             for arena in arenas]
+    if jobs == 1:
+        for arena, sd in cases:
+            yield _one_arena(arena, sd, out, size, on_stage)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(jobs, multiprocessing.get_context("spawn")) as pool:
+        futures = []
+        for arena, sd in cases:
+            on_stage(f"n{arena[0]}-k{arena[1]}-s{sd}: queued for one of {jobs} workers")
+            futures.append(pool.submit(_one_arena, arena, sd, out, size, _stage_to_stderr))
+        for future in futures:
+            yield future.result()
+
+
+def _one_arena(arena: tuple[int, int, int], seed: int, out: Path, size: ScaleSize,
+               on_stage: Callable[[str], None]) -> dict[str, Any]:
     from dataclasses import replace
 
     from controller.threads import compute_threads
-    for landmarks, colours, max_bps in arenas:
-        with compute_threads(1):
-            yield asyncio.run(scale_arena(landmarks, colours, seed, out,
-                                          replace(size, max_bps=max_bps), on_stage))
+
+    landmarks, colours, max_bps = arena
+    with compute_threads(1):
+        return asyncio.run(scale_arena(landmarks, colours, seed, out,
+                                       replace(size, max_bps=max_bps), on_stage))
+
+
+def _stage_to_stderr(text: str) -> None:
+    import sys
+
+    print(text, file=sys.stderr, flush=True)
 
 
 def spread(values: Sequence[float | None]) -> dict[str, float | int] | None:

@@ -134,3 +134,19 @@ def test_across_seeds_gives_each_arenas_mean_and_range(tmp_path: Path) -> None:
     assert "across_seeds" not in summary(lines[:2])  # one seed per arena: nothing to add
     paths = draw_scale(lines, tmp_path)  # the seeds drawn as mean and range
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_arenas_in_parallel_give_the_lines_of_one_after_the_other(
+        line: dict[str, Any], tmp_path: Path) -> None:
+    lines = list(run_scale([(3, 3, 600)], [1, 2], tmp_path, SIZE, jobs=2))
+    assert [got["seed"] for got in lines] == [1, 2]  # the order asked, whichever ends first
+
+    def same(got: dict[str, Any]) -> dict[str, Any]:
+        return {k: v for k, v in got.items() if k not in ("seconds", "arena")}
+
+    assert same(lines[0]) == same(line)  # seed 1, run alone by the module's fixture
+    assert lines[1]["layout_seed"] != line["layout_seed"]  # seed 2: another layout
+    with pytest.raises(ValueError, match="jobs"):
+        next(run_scale([(3, 3, 600)], 1, tmp_path, SIZE, jobs=0))
