@@ -36,16 +36,18 @@ import sys
 import time
 from pathlib import Path
 
-import _bench
-
-from controller.experiments.scale import ScaleSize, run_scale, summary
-from controller.experiments.scale_figures import draw_scale, read_lines
-
 #: (landmarks, colours) of the issue's arenas: N in {3, 5, 10} with K = 3, and N = 10, K = 10
 DEFAULT_ARENAS = ((3, 5, 10, 10), (3, 3, 3, 10))
 
 
 def main() -> None:
+    # Imported here, not at the top: --jobs' spawned workers run this file again as
+    # `__mp_main__`, and there `_bench` (whose folder it took off sys.path) is not found.
+    import _bench
+
+    from controller.experiments.scale import ScaleSize, run_scale, summary
+    from controller.experiments.scale_figures import draw_scale, read_lines
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--landmarks", type=int, nargs="+")
     p.add_argument("--colours", type=int, nargs="+")
