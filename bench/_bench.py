@@ -37,6 +37,18 @@ def machine() -> str:
             f"{platform.python_version()}, {time.strftime('%Y-%m-%d %H:%M %Z')}")
 
 
+def emit(line: dict[str, object], jsonl: Path | None) -> None:
+    """Print one JSON line and, with `jsonl`, append it to that file (made with its folder)."""
+    import json
+
+    text = json.dumps(line)
+    print(text, flush=True)
+    if jsonl is not None:
+        jsonl.parent.mkdir(parents=True, exist_ok=True)
+        with jsonl.open("a") as f:
+            f.write(text + "\n")
+
+
 def wander(world: World, steps: int, camera: bool = True) -> None:
     """The simulator benchmarks' control step, `steps` times: a wandering drive, the 50 ms
     control period, every sensor read (the camera unless told otherwise)."""

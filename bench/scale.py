@@ -94,18 +94,9 @@ def main() -> None:
     for line in runs:
         line["load"] = os.getloadavg()
         lines.append(line)
-        text = json.dumps(line)
-        print(text, flush=True)
-        if a.jsonl is not None:
-            a.jsonl.parent.mkdir(parents=True, exist_ok=True)
-            with a.jsonl.open("a") as f:
-                f.write(text + "\n")
-    last = json.dumps(summary(lines) | {"jobs": a.jobs,
-                                        "wall_seconds": round(time.perf_counter() - t0, 1)})
-    print(last, flush=True)
-    if a.jsonl is not None:
-        with a.jsonl.open("a") as f:
-            f.write(last + "\n")
+        _bench.emit(line, a.jsonl)
+    _bench.emit(summary(lines) | {"jobs": a.jobs,
+                                  "wall_seconds": round(time.perf_counter() - t0, 1)}, a.jsonl)
     for path in draw_scale(lines, figures):
         print(path, file=sys.stderr)
 

@@ -46,12 +46,7 @@ def main() -> None:
         p.error(str(exc))
     for line in lines:
         line["load"] = os.getloadavg()
-        text = json.dumps(line)
-        print(text, flush=True)
-        if a.jsonl is not None:
-            a.jsonl.parent.mkdir(parents=True, exist_ok=True)
-            with a.jsonl.open("a") as f:
-                f.write(text + "\n")
+        _bench.emit(line, a.jsonl)
 
 
 if __name__ == "__main__":
