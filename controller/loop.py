@@ -16,16 +16,23 @@ waits for the port with `reconnect_s`.
 Every exit path — normal end, exception, a signal, Ctrl-C, cancellation — commands the motors to
 stop, tells the observers (so a recording is closed intact) and closes the drivers the loop
 opened.
+
+The garbage collector: while a loop runs, every object that existed before it is frozen
+(`gc.freeze`), so a full collection scans only what the run made. In a process that has
+built up a large heap (torch, the simulator, a test session) a full collection of everything
+stops the loop for long enough to miss deadlines: 204 ms in a pytest session of 319 tests
+here, sixteen 12.5 ms steps of the 4× serial demo.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import logging
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -191,7 +198,8 @@ class ControlLoop:
                 if self.camera is not None:
                     await self.camera.open()
                     opened.append(self.camera)
-            summary.reason = await self._steps(summary, duration, steps)
+            with heap_frozen():
+                summary.reason = await self._steps(summary, duration, steps)
         except StepsFailed:
             summary.reason = "failed steps"
             raise
@@ -334,6 +342,29 @@ class ControlLoop:
                 observer.on_end(summary)
             except Exception:
                 log.exception("observer %r failed while closing", observer)
+
+
+_frozen_by_loops = 0  # loops running on this process's heap frozen by `heap_frozen`
+
+
+@contextlib.contextmanager
+def heap_frozen() -> Iterator[None]:
+    """Inside: every object from before is left out of garbage collections (module
+    docstring). Loops may run at once (nested here): the first in freezes, the last out
+    thaws. Where something else froze the heap first, it is left as it was."""
+    global _frozen_by_loops
+    if _frozen_by_loops == 0 and gc.get_freeze_count() > 0:
+        yield  # someone else's freeze: thawing it at the end would undo theirs
+        return
+    if _frozen_by_loops == 0:
+        gc.freeze()
+    _frozen_by_loops += 1
+    try:
+        yield
+    finally:
+        _frozen_by_loops -= 1
+        if _frozen_by_loops == 0:
+            gc.unfreeze()
 
 
 async def _safe_close(driver: Robot | Camera) -> None:

@@ -274,3 +274,38 @@ async def test_through_the_serial_driver_a_step_without_reply_is_skipped_not_fat
         assert speeds[-1] == (0, 0)
     finally:
         device.close()
+
+
+async def test_the_heap_from_before_the_run_is_left_out_of_collections() -> None:
+    import gc
+
+    holder: list[object] = [object()]  # a container: the collector tracks it
+    base = gc.get_freeze_count()
+    frozen: list[bool] = []
+
+    def look(obs: object) -> None:
+        # frozen objects are in no generation a collection scans (nor in gc.get_objects())
+        frozen.append(gc.get_freeze_count() > base
+                      and all(o is not holder for o in gc.get_objects()))
+
+    robot = FakeRobot()
+    await ControlLoop(robot, Scripted(robot.model, hook=look)).run(steps=3)
+    assert frozen == [True, True, True]
+    assert gc.get_freeze_count() == base  # thawed on the way out
+    assert any(o is holder for o in gc.get_objects())
+
+
+async def test_loops_at_once_thaw_when_the_last_ends() -> None:
+    import gc
+
+    base = gc.get_freeze_count()
+    counts: dict[str, list[int]] = {"a": [], "b": []}
+
+    def seen(name: str) -> Callable[[object], None]:
+        return lambda obs: counts[name].append(gc.get_freeze_count())
+
+    a, b = FakeRobot(), FakeRobot()
+    await asyncio.gather(ControlLoop(a, Scripted(a.model, hook=seen("a"))).run(steps=3),
+                         ControlLoop(b, Scripted(b.model, hook=seen("b"))).run(steps=6))
+    assert all(n > base for n in counts["a"] + counts["b"])  # b's last steps ran after a ended
+    assert gc.get_freeze_count() == base
