@@ -20,8 +20,9 @@ opened.
 The garbage collector: while a loop runs, every object that existed before it is frozen
 (`gc.freeze`), so a full collection scans only what the run made. In a process that has
 built up a large heap (torch, the simulator, a test session) a full collection of everything
-stops the loop for long enough to miss deadlines: 204 ms in a pytest session of 319 tests
-here, sixteen 12.5 ms steps of the 4× serial demo.
+stops the loop for long enough to miss deadlines: at the 4× serial test's start in a pytest
+session of 321 tests (374,134 objects; both cores busy with a bench) a full collection took
+179–243 ms, fourteen to nineteen of that test's 12.5 ms steps; with the heap frozen, 1.1 ms.
 """
 
 from __future__ import annotations
