@@ -18,7 +18,13 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from controller.efsm.data.dataset import EfsmDataset
+    from controller.efsm.evaluation.heldout import TestRuns
+    from controller.experiments.arenas import ArenaCheck
+    from sim_backend.arena import Arena
 
 #: the issue's bars for N = 10, K = 3: Elman symbol accuracy ≥ 0.90 at h1–h5 and ≥ 0.80 at
 #: h10 (first bar), ≥ 0.95 at every horizon (aim); planning ≥ 95 % success, median executed /
@@ -83,46 +89,76 @@ class Clock:
         self._t = now
 
 
+async def generated_arena(landmarks: int, colours: int, seed: int, out: Path,
+                          on_stage: Callable[[str], None]
+                          ) -> tuple[Path, Arena, ArenaCheck, list[dict[str, Any]]]:
+    """Generate and validate the arena of (`landmarks`, `colours`, `seed`), write it into
+    `out` and load it back (the file as written: what a rerun would load). Returns its path,
+    the arena, the validation check and the layouts tried."""
+    from controller.experiments.arenas import generate_validated, write_arena
+    from sim_backend.arena import load_arena
+
+    on_stage(f"n{landmarks}-k{colours}-s{seed}: generating and validating the arena")
+    spec, check, tried = await generate_validated(landmarks, colours, seed=seed)
+    arena_path = out / f"arena-n{landmarks}-k{colours}-s{seed}.json"
+    write_arena(spec, arena_path)
+    return arena_path, load_arena(arena_path), check, tried
+
+
+async def explore_or_stuck(data_path: Path, arena_path: Path, seed: int, size: ScaleSize,
+                           on_stage: Callable[[str], None]) -> tuple[EfsmDataset, str | None]:
+    """`explore_run` in the generated arena (`size.bps` or the rule up to `size.max_bps`).
+    A robot that got stuck (a generated arena's check walks each decision once, not for
+    hundreds of BPs) leaves the BPs it saved: carry on with them, and say why (second
+    value; None when it did not get stuck)."""
+    from controller.efsm.data.dataset import load_dataset
+    from controller.efsm.explore.agent import BranchingTimeout
+    from controller.experiments.efsm import explore_run
+
+    try:
+        return await explore_run(data_path, size.bps, seed, arena=str(arena_path),
+                                 max_branching_points=size.max_bps, hidden=size.hidden), None
+    except BranchingTimeout as exc:
+        data = load_dataset(data_path)
+        on_stage(f"{data_path.stem}: stuck after {len(data)} BPs ({exc}); going on with them")
+        return data, str(exc)
+
+
+async def held_out_runs(arena: Arena, arena_path: Path, seed: int, size: ScaleSize
+                        ) -> TestRuns:
+    """The held-out run (seed + 1: the same world noise with other decisions would not be
+    held out), its true graph and the robustness runs; the main rig's drivers stay open."""
+    from controller.efsm.evaluation.heldout import test_runs
+    from controller.experiments.efsm import sim_truth
+
+    return await test_runs(lambda sd, noise: sim_truth(arena, sd, noise), f"sim:{arena_path}",
+                           seed + 1, size.horizon, size.test_bps, warmup=size.warmup)
+
+
 async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
                       size: ScaleSize = ScaleSize(),
                       on_stage: Callable[[str], None] = lambda text: None) -> dict[str, Any]:
     """The whole pipeline on the arena of `landmarks` objects in `colours` colours from `seed`;
     arena, dataset and model files go into `out`. Returns the arena's JSON line."""
-    from controller.efsm.data.dataset import load_dataset
-    from controller.efsm.evaluation.heldout import scored, test_runs
+    from controller.efsm.evaluation.heldout import scored
     from controller.efsm.evaluation.quality import goal_symbols, planning_quality
     from controller.efsm.evaluation.report import fit_baselines
-    from controller.efsm.explore.agent import BranchingTimeout
     from controller.efsm.models.modelfile import load_model
-    from controller.experiments.arenas import generate_validated, write_arena
-    from controller.experiments.efsm import explore_run, sim_truth, train_run
+    from controller.experiments.efsm import train_run
     from controller.files import write_text_atomic
-    from sim_backend.arena import load_arena
 
     out.mkdir(parents=True, exist_ok=True)
     stem = f"n{landmarks}-k{colours}-s{seed}"
     clock = Clock()
     t0 = time.perf_counter()
-    on_stage(f"{stem}: generating and validating the arena")
-    spec, check, tried = await generate_validated(landmarks, colours, seed=seed)
-    arena_path = out / f"arena-{stem}.json"
-    write_arena(spec, arena_path)
-    arena = load_arena(arena_path)  # the file as written: what a rerun would load
+    arena_path, arena, check, tried = await generated_arena(landmarks, colours, seed, out,
+                                                            on_stage)
     clock.lap("generate")
 
     on_stage(f"{stem}: exploring ({check.states} true states; "
              + (f"{size.bps} BPs)" if size.bps else f"stopping rule, at most {size.max_bps})"))
     data_path = out / f"dataset-{stem}.json"
-    stuck = None
-    try:
-        data = await explore_run(data_path, size.bps, seed, arena=str(arena_path),
-                                 max_branching_points=size.max_bps, hidden=size.hidden)
-    except BranchingTimeout as exc:
-        # The robot got stuck (a generated arena's check walks each decision once, not for
-        # hundreds of BPs): carry on with the BPs it saved, and say so in the line.
-        stuck = str(exc)
-        data = load_dataset(data_path)
-        on_stage(f"{stem}: stuck after {len(data)} BPs ({exc}); going on with them")
+    data, stuck = await explore_or_stuck(data_path, arena_path, seed, size, on_stage)
     clock.lap("explore")
 
     on_stage(f"{stem}: training ({len(data)} BPs, {size.iterations} iterations)")
@@ -132,11 +168,8 @@ async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
     model, train_data, _ = load_model(model_path)
     clock.lap("train")
 
-    # The held-out run's seed differs from the exploration's (as in the demo): the same world
-    # noise with other decisions would not be held out.
     on_stage(f"{stem}: held-out run, true graph and robustness runs")
-    runs = await test_runs(lambda sd, noise: sim_truth(arena, sd, noise), f"sim:{arena_path}",
-                           seed + 1, size.horizon, size.test_bps, warmup=size.warmup)
+    runs = await held_out_runs(arena, arena_path, seed, size)
     clock.lap("test_runs")
     on_stage(f"{stem}: baselines (lookup, GRU {size.gru_iterations} iterations, CSCG)")
     baselines = fit_baselines(train_data, size.hidden, gru_iterations=size.gru_iterations)

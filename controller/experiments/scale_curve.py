@@ -15,41 +15,35 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from controller.experiments.scale import ScaleSize, accuracy
+from controller.experiments.scale import (
+    ScaleSize,
+    accuracy,
+    explore_or_stuck,
+    generated_arena,
+    held_out_runs,
+)
+
+if TYPE_CHECKING:
+    from controller.efsm.evaluation.heldout import TestRuns
 
 FULL_SIZE = ScaleSize()
 
 
-async def _explore_and_hold_out(landmarks: int, colours: int, seed: int, bps: int, out: Path,
+async def _explore_and_hold_out(landmarks: int, colours: int, seed: int, out: Path,
                                 size: ScaleSize, on_stage: Callable[[str], None]
-                                ) -> tuple[Path, Any, dict[str, Any]]:
-    from controller.efsm.evaluation.heldout import test_runs
-    from controller.efsm.explore.agent import BranchingTimeout
-    from controller.experiments.arenas import generate_validated, write_arena
-    from controller.experiments.efsm import explore_run, sim_truth
-    from sim_backend.arena import load_arena
-
+                                ) -> tuple[Path, TestRuns, dict[str, Any]]:
     stem = f"n{landmarks}-k{colours}-s{seed}"
-    on_stage(f"{stem}: generating and validating the arena")
-    spec, check, _ = await generate_validated(landmarks, colours, seed=seed)
-    arena_path = out / f"arena-{stem}.json"
-    write_arena(spec, arena_path)
-    arena = load_arena(arena_path)
-    data_path = out / f"dataset-{stem}-b{bps}.json"
+    arena_path, arena, check, _ = await generated_arena(landmarks, colours, seed, out,
+                                                        on_stage)
+    data_path = out / f"dataset-{stem}-b{size.bps}.json"
     t0 = time.perf_counter()
-    on_stage(f"{stem}: exploring {bps} BPs ({check.states} true states)")
-    stuck = None
-    try:
-        await explore_run(data_path, bps, seed, arena=str(arena_path), hidden=size.hidden)
-    except BranchingTimeout as exc:  # as in `scale_arena`: go on with the BPs saved
-        stuck = str(exc)
-        on_stage(f"{stem}: stuck ({exc}); going on with the BPs saved")
+    on_stage(f"{stem}: exploring {size.bps} BPs ({check.states} true states)")
+    _, stuck = await explore_or_stuck(data_path, arena_path, seed, size, on_stage)
     explored = time.perf_counter() - t0
     on_stage(f"{stem}: held-out run and its true graph")
-    runs = await test_runs(lambda sd, noise: sim_truth(arena, sd, noise), f"sim:{arena_path}",
-                           seed + 1, size.horizon, size.test_bps, warmup=size.warmup)
+    runs = await held_out_runs(arena, arena_path, seed, size)
     # planning is not measured here: close the held-out rig's drivers now
     await runs.held.truth.agent.__aexit__(None, None, None)
     return data_path, runs, {"states": check.states, "explore_s": round(explored, 1),
@@ -84,7 +78,7 @@ def _curve(landmarks: int, colours: int, seed: int, bps: int, prefixes: list[int
     out.mkdir(parents=True, exist_ok=True)
     with compute_threads(1):
         data_path, runs, info = asyncio.run(
-            _explore_and_hold_out(landmarks, colours, seed, bps, out, size, on_stage))
+            _explore_and_hold_out(landmarks, colours, seed, out, size, on_stage))
         data = load_dataset(data_path)
         for n in prefixes:
             t0 = time.perf_counter()
