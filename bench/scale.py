@@ -45,6 +45,7 @@ def main() -> None:
     # `__mp_main__`, and there `_bench` (whose folder it took off sys.path) is not found.
     import _bench
 
+    from controller.efsm.models.heads import HEADS
     from controller.experiments.scale import ScaleSize, run_scale, summary
     from controller.experiments.scale_figures import draw_scale, read_lines
 
@@ -57,6 +58,8 @@ def main() -> None:
                    help="a fixed exploration budget instead of the stopping rule")
     p.add_argument("--hidden", type=int, default=ScaleSize.hidden,
                    help="Elman hidden units (on-line learner and final model)")
+    p.add_argument("--head", choices=HEADS, default=ScaleSize.head,
+                   help="the final model's output layer (the on-line learner's is sigmoid)")
     p.add_argument("--goals", type=int, default=60)
     p.add_argument("--horizon", type=int, default=10)
     p.add_argument("--out", type=Path, default=Path("/tmp/scale"))
@@ -83,7 +86,8 @@ def main() -> None:
     ceilings = a.max_bps * n if len(a.max_bps) == 1 else a.max_bps
     colours = colours * n if len(colours) == 1 else colours
     print(json.dumps({"machine": _bench.machine(), "load": os.getloadavg()}), flush=True)
-    size = ScaleSize(horizon=a.horizon, goals=a.goals, bps=a.bps, hidden=a.hidden)
+    size = ScaleSize(horizon=a.horizon, goals=a.goals, bps=a.bps, hidden=a.hidden,
+                     head=a.head)
     arenas = list(zip(landmarks, colours, ceilings, strict=True))
     lines = []
     if a.jobs < 1:

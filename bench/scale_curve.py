@@ -21,6 +21,7 @@ from pathlib import Path
 
 import _bench
 
+from controller.efsm.models.heads import HEADS
 from controller.experiments.scale import ScaleSize
 from controller.experiments.scale_curve import learning_curve
 
@@ -33,12 +34,14 @@ def main() -> None:
     p.add_argument("--bps", type=int, default=1600)
     p.add_argument("--prefixes", type=int, nargs="+", default=[200, 400, 800, 1200, 1600])
     p.add_argument("--hidden", type=int, default=ScaleSize.hidden)
+    p.add_argument("--head", choices=HEADS, default=ScaleSize.head,
+                   help="the final model's output layer (the on-line learner's is sigmoid)")
     p.add_argument("--horizon", type=int, default=10)
     p.add_argument("--out", type=Path, default=Path("/tmp/scale_curve"))
     p.add_argument("--jsonl", type=Path, help="also append every line to this file")
     a = p.parse_args()
     print(json.dumps({"machine": _bench.machine(), "load": os.getloadavg()}), flush=True)
-    size = ScaleSize(horizon=a.horizon, hidden=a.hidden)
+    size = ScaleSize(horizon=a.horizon, hidden=a.hidden, head=a.head)
     try:
         lines = learning_curve(a.landmarks, a.colours, a.seed, a.bps, a.prefixes, a.out, size,
                                on_stage=lambda t: print(t, file=sys.stderr, flush=True))

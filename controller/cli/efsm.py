@@ -119,8 +119,12 @@ def train_cmd(
     members: Annotated[int, typer.Option(min=1, help="Elman: networks trained from different "
                                          "seeds, the best in closed loop kept")] = 8,
     regime: Annotated[str, typer.Option(help=REGIME_HELP)] = "default",
+    head: Annotated[str, typer.Option(help="Elman output layer: sigmoid (the chapter's, MSE) "
+                                      "| symbols (one unit per symbol, cross-entropy)")
+                    ] = "sigmoid",
 ) -> None:
-    """Preprocess (drop re-observations) and train by batch gradient descent on the MSE.
+    """Preprocess (drop re-observations) and train by batch gradient descent on the MSE
+    (--head symbols: on the symbols' cross-entropy and d's MSE).
     --regime chapter: plain gradient descent on the whole sequence from three initialisations,
     the lowest training MSE kept (--members is not used)."""
     from controller.experiments.chapter import check_regime
@@ -128,7 +132,8 @@ def train_cmd(
 
     check_regime(regime)
     trained = train_run(data, out, iterations, hidden, kind, seed, min_gap, members,
-                        progress=True, regime=regime, on_preprocessed=lambda r: typer.echo(
+                        progress=True, regime=regime, head=head,
+                        on_preprocessed=lambda r: typer.echo(
                             f"preprocessing: {r.before} → {r.after} branching points"))
     fit = trained.fit
     score = fit.closed_loop[fit.selected] if fit.closed_loop else None

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from controller.efsm.models.heads import HEADS
 from controller.experiments.errors import InputError
 from protocol.files import check_output_path
 
@@ -220,9 +221,10 @@ def train_run(data: Path, out: Path, iterations: int = 5000, hidden: int = 8,
               kind: str = "elman", seed: int = 0, min_gap: float = 0.1, members: int = 8,
               progress: bool = False,
               on_preprocessed: Callable[[PreprocessReport], None] | None = None,
-              regime: str = "default") -> Trained:
+              regime: str = "default", head: str = "sigmoid") -> Trained:
     """Drop re-observations closer than `min_gap`, train a `kind` network, save it to `out`.
-    `regime` "chapter": `models.train.chapter_config` (members ignored)."""
+    `regime` "chapter": `models.train.chapter_config` (members ignored). `head`: the Elman
+    network's output layer (`controller.efsm.models.heads`)."""
     check_output_path(out)
     from controller.efsm.data.dataset import load_dataset
     from controller.efsm.data.preprocess import drop_reobservations
@@ -233,6 +235,9 @@ def train_run(data: Path, out: Path, iterations: int = 5000, hidden: int = 8,
         raise InputError(f"--min-gap {min_gap}: must be a normalised distance in [0, 1]")
     if kind not in ("elman", "gru"):
         raise InputError(f"--kind {kind!r}: expected elman or gru")
+    if head not in HEADS or (kind == "gru" and head != "sigmoid"):
+        raise InputError(f"--head {head!r}: expected one of {', '.join(HEADS)} "
+                         f"(the GRU: sigmoid only)")
     try:
         config = chapter_config(seed, iterations) if regime == "chapter" else \
             TrainConfig(iterations=iterations, seed=seed, members=members,
@@ -247,7 +252,9 @@ def train_run(data: Path, out: Path, iterations: int = 5000, hidden: int = 8,
                          f"(of {len(dataset)}); training {kind} needs at least {needed}")
     if on_preprocessed is not None:
         on_preprocessed(report)
-    model = make_model(kind, dataset.n_s, hidden, seed)
+    meta = dataset.meta
+    model = make_model(kind, dataset.n_s, hidden, seed, head,
+                       (meta.observed_level, meta.reached_level))
     fit = train(model, clean, config, progress=progress)
     save_model(model, out, clean, {"train_mse": fit.mse, "seconds": fit.seconds,
                                    "iterations": iterations, "members": len(fit.member_seeds),

@@ -47,6 +47,7 @@ class ScaleSize:
     #: 0.84 against 0.99 / 0.94 / 0.87, N = 3 0.96 / 0.95 / 0.92 against 0.97 / 0.93 / 0.88;
     #: 64 units were no better at N = 10 (bench/RESULTS.md, issue 15, round 6)
     hidden: int = 32
+    head: str = "sigmoid"  # the model's output layer (`controller.efsm.models.heads`)
     gru_iterations: int = 2000  # the GRU baseline (`fit_baselines`' default; its size: `hidden`'s)
     test_bps: int = 60  # the held-out run
     horizon: int = 10  # evaluation
@@ -164,7 +165,7 @@ async def scale_arena(landmarks: int, colours: int, seed: int, out: Path,
     on_stage(f"{stem}: training ({len(data)} BPs, {size.iterations} iterations)")
     model_path = out / f"model-{stem}.pt"
     trained = train_run(data_path, model_path, size.iterations, size.hidden, seed=seed,
-                        members=size.members)
+                        members=size.members, head=size.head)
     model, train_data, _ = load_model(model_path)
     clock.lap("train")
 

@@ -88,7 +88,7 @@ def _curve(landmarks: int, colours: int, seed: int, bps: int, prefixes: list[int
                          prefix_path)
             model_path = prefix_path.with_suffix(".pt")
             trained = train_run(prefix_path, model_path, size.iterations, size.hidden,
-                                seed=seed, members=size.members)
+                                seed=seed, members=size.members, head=size.head)
             model, train_data, _ = load_model(model_path)
             baselines = fit_baselines(train_data, size.hidden,
                                       gru_iterations=size.gru_iterations)

@@ -3,6 +3,9 @@
     h_t = tanh(W x_t + b + U h_{t−1})        (δ: the context c_{t+1} is h_t)
     y_t = sigmoid(V h_t + c)                 (λ1, λ2: predicted s_{t+1}, d_{t+1} ∈ [0,1])
 
+That readout is the chapter's (`head="sigmoid"`); `head="symbols"` reads V h_t + c as one
+logit per symbol and one for d instead (`heads.py`). Either way a prediction is (s, d).
+
 This module is the inference path; the network is trained by `ensemble.py` (BPTT and Adam in
 NumPy over all members at once), because eager PyTorch pays about 20 µs per tiny op. So the
 recurrence runs in NumPy here too, and no path records gradients: a `backward()` through
@@ -19,6 +22,7 @@ import torch
 from torch import Tensor, nn
 
 from controller.efsm.models.forecaster import FloatArray, IntArray
+from controller.efsm.models.heads import HEADS, Head, HeadName, make_head
 
 DTYPE = torch.float64
 
@@ -27,10 +31,18 @@ DTYPE = torch.float64
 class ElmanConfig:
     n_s: int = 3  # sensory channels
     hidden: int = 8  # hidden units = context units
+    head: HeadName = "sigmoid"  # the output layer (`heads.py`)
+    levels: tuple[float, float] = (0.5, 1.0)  # the symbols' observed and reached levels
 
     def __post_init__(self) -> None:
         if self.n_s < 1 or self.hidden < 1:
             raise ValueError(f"sizes must be positive: {self}")
+        if self.head not in HEADS:
+            raise ValueError(f"output head {self.head!r}: expected one of {', '.join(HEADS)}")
+
+    @property
+    def output_head(self) -> Head:
+        return make_head(self.head, self.n_s, self.levels)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -56,7 +68,8 @@ class ElmanNet(nn.Module):
         super().__init__()
         self.config = config
         self.n_s = config.n_s
-        n_in, n_out, h = config.n_s + 2, config.n_s + 1, config.hidden
+        self.head = config.output_head
+        n_in, n_out, h = config.n_s + 2, self.head.units(config.n_s), config.hidden
 
         def uniform(*shape: int, fan_in: int) -> nn.Parameter:
             bound = 1.0 / np.sqrt(fan_in)
@@ -83,8 +96,14 @@ class ElmanNet(nn.Module):
 
     @torch.no_grad()
     def sequence(self, inputs: Tensor) -> Tensor:
-        """(T, [B,] n_in) → (T, [B,] n_out) teacher-forced one-step predictions."""
-        return torch.sigmoid(self.hidden_states(inputs) @ self.v.T + self.c)
+        """(T, [B,] n_in) → (T, [B,] n_s + 1) teacher-forced one-step predictions."""
+        return self.readout(self.hidden_states(inputs) @ self.v.T + self.c)
+
+    def readout(self, z: Tensor) -> Tensor:
+        """The predicted (s, d) from the output units' pre-activations."""
+        if self.head.name == "sigmoid":
+            return torch.sigmoid(z)
+        return torch.from_numpy(self.head.outputs(z.numpy()))
 
     def context(self, history: FloatArray) -> Tensor:
         """The context after reading `history` (t, n_in) from the blank context, shape (H,)."""
@@ -113,7 +132,7 @@ class ElmanRollout:
         with torch.no_grad():
             x = torch.cat([self.last, a], dim=1)
             self.h = torch.tanh(x @ net.w.T + net.b + self.h @ net.u.T)
-            self.last = torch.sigmoid(self.h @ net.v.T + net.c)
+            self.last = net.readout(self.h @ net.v.T + net.c)
         return self.last.numpy().copy()
 
     def select(self, rows: IntArray) -> ElmanRollout:

@@ -24,6 +24,7 @@ import numpy.typing as npt
 import torch
 
 from controller.efsm.models.elman import ElmanConfig, ElmanNet
+from controller.efsm.models.heads import SIGMOID, Head
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -39,15 +40,17 @@ def member_seed(seed: int, k: int) -> int:
 
 @dataclass
 class ElmanStack:
-    """Weights of K Elman networks: w (K,H,n_in), b (K,H), u (K,H,H), v (K,n_out,H), c (K,n_out).
+    """Weights of K Elman networks: w (K,H,n_in), b (K,H), u (K,H,H), v (K,units,H), c (K,units).
 
-    Shapes follow `ElmanNet`: h_t = tanh(x_t wᵀ + b + h_{t−1} uᵀ), y_t = sigmoid(h_t vᵀ + c)."""
+    Shapes follow `ElmanNet`: h_t = tanh(x_t wᵀ + b + h_{t−1} uᵀ), y_t = head(h_t vᵀ + c); every
+    member has the same output head."""
 
     w: FloatArray
     b: FloatArray
     u: FloatArray
     v: FloatArray
     c: FloatArray
+    head: Head = SIGMOID
 
     NAMES = ("w", "b", "u", "v", "c")
 
@@ -60,8 +63,14 @@ class ElmanStack:
 
     @classmethod
     def from_nets(cls, nets: Sequence[ElmanNet]) -> ElmanStack:
-        return cls(*(np.stack([getattr(n, name).detach().numpy().copy() for n in nets])
-                     for name in cls.NAMES))
+        w, b, u, v, c = (np.stack([getattr(n, name).detach().numpy().copy() for n in nets])
+                         for name in cls.NAMES)
+        return cls(w, b, u, v, c, head=nets[0].head)
+
+    def with_arrays(self, arrays: Sequence[FloatArray]) -> ElmanStack:
+        """The same head on other weights (the order of `arrays()`)."""
+        w, b, u, v, c = arrays
+        return ElmanStack(w, b, u, v, c, head=self.head)
 
     def write_into(self, net: ElmanNet, k: int) -> None:
         with torch.no_grad():
@@ -75,16 +84,12 @@ def init_stack(config: ElmanConfig, seeds: Sequence[int]) -> ElmanStack:
         [ElmanNet(config, torch.Generator().manual_seed(s)) for s in seeds])
 
 
-def _sigmoid(z: FloatArray) -> FloatArray:
-    out: FloatArray = 0.5 * (1.0 + np.tanh(0.5 * z))  # overflow-free logistic
-    return out
-
-
 def loss_and_grads(p: ElmanStack, x: FloatArray, y: FloatArray
                    ) -> tuple[FloatArray, list[FloatArray]]:
-    """Per-member teacher-forced MSE (K,) and its gradients (same shapes as `p.arrays()`).
+    """Per-member teacher-forced loss (K,) and its gradients (same shapes as `p.arrays()`):
+    the MSE for the sigmoid head, the head's own for another (`heads.py`).
 
-    x: (K, L, B, n_in) inputs (noise already added, one copy per member), y: (L, B, n_out)
+    x: (K, L, B, n_in) inputs (noise already added, one copy per member), y: (L, B, n_s + 1)
     targets; every window starts from the blank context."""
     k_, length, batch, n_in = x.shape
     n_out = y.shape[-1]
@@ -98,11 +103,8 @@ def loss_and_grads(p: ElmanStack, x: FloatArray, y: FloatArray
         h = np.tanh(pre[:, t] + h @ ut)
         hs[:, t] = h
     hs2 = hs.reshape(k_, length * batch, hid)
-    yh = _sigmoid(hs2 @ p.v.transpose(0, 2, 1) + p.c[:, None, :])  # (K, L·B, n_out)
-    n = length * batch * n_out
-    err = yh - y.reshape(1, length * batch, n_out)
-    loss: FloatArray = np.einsum("kno,kno->k", err, err) / n
-    dz = err * (2.0 / n) * yh * (1.0 - yh)
+    z = hs2 @ p.v.transpose(0, 2, 1) + p.c[:, None, :]  # (K, L·B, units)
+    loss, dz = p.head.loss_and_grad(z, y.reshape(1, length * batch, n_out))
     dv = dz.transpose(0, 2, 1) @ hs2
     dc = dz.sum(axis=1)
     dh = (dz @ p.v).reshape(k_, length, batch, hid)
@@ -170,7 +172,7 @@ def closed_loop_loss(p: ElmanStack, inputs: FloatArray, horizon: int, warmup: in
         warm.append(h)
     hs = np.concatenate(warm, axis=1)  # (K, N, H): context after reading x_0..x_t
     g = hs[:, starts]
-    yh = _sigmoid(g @ vt + p.c[:, None, :])
+    yh = p.head.outputs(g @ vt + p.c[:, None, :])
     total = np.zeros(k_)
     w_s, w_a = p.w[:, :, :n_out].transpose(0, 2, 1), p.w[:, :, n_out:].transpose(0, 2, 1)
     for j in range(horizon):
@@ -179,7 +181,7 @@ def closed_loop_loss(p: ElmanStack, inputs: FloatArray, horizon: int, warmup: in
         if j + 1 < horizon:
             a = inputs[None, starts + j + 1, n_out:]
             g = np.tanh(yh @ w_s + a @ w_a + p.b[:, None, :] + g @ ut)
-            yh = _sigmoid(g @ vt + p.c[:, None, :])
+            yh = p.head.outputs(g @ vt + p.c[:, None, :])
     out: FloatArray = total / (len(starts) * horizon * n_out)
     return out
 
@@ -212,7 +214,7 @@ class StackTrainer:
     def keep(self, members: Sequence[int]) -> None:
         """Go on with these members only (indices into the current stack)."""
         idx = np.asarray(members, dtype=np.int64)
-        self.stack = ElmanStack(*(a[idx] for a in self.stack.arrays()))
+        self.stack = self.stack.with_arrays([a[idx] for a in self.stack.arrays()])
         self.rngs = [self.rngs[i] for i in idx]
         opt = self.opt
         self.opt = Adam(self.stack.arrays(), opt.lr, opt.betas, opt.eps, opt.weight_decay)
@@ -235,8 +237,8 @@ class StackTrainer:
                 for k, r in enumerate(self.rngs):
                     xi[k][..., self._cols] += r.standard_normal(
                         (*self.x.shape[:-1], len(self._cols))) * self.noise[self._cols]
-            parts = [loss_and_grads(ElmanStack(*(a[j: j + self.CHUNK]
-                                                 for a in self.stack.arrays())),
+            parts = [loss_and_grads(self.stack.with_arrays([a[j: j + self.CHUNK]
+                                                             for a in self.stack.arrays()]),
                                     xi[j: j + self.CHUNK], self.y)
                      for j in range(0, k_, self.CHUNK)]
             loss = np.concatenate([q[0] for q in parts])
@@ -285,7 +287,7 @@ def unclear_rate(p: ElmanStack, inputs: FloatArray, clear: Callable[[FloatArray]
     unclear = np.zeros(k_)
     for j in range(horizon):
         g = np.tanh(last @ w_s + a_all[None, :, j: j + 1] @ w_a + p.b[:, None, :] + g @ ut)
-        last = _sigmoid(g @ vt + p.c[:, None, :])
+        last = p.head.outputs(g @ vt + p.c[:, None, :])
         unclear += (~clear(last[..., : n_out - 1])).sum(axis=1)
     out: FloatArray = unclear / (len(starts) * n_p * horizon)
     return out
@@ -299,7 +301,7 @@ def member_rollouts(p: ElmanStack, history: FloatArray, current: FloatArray,
     (t, n_in) from the blank context, then the observed `current` (n_out,) and the programs'
     decisions, each prediction fed back as the next input."""
     k_, hid = p.members, p.w.shape[1]
-    n_out = p.v.shape[1]
+    n_out = p.w.shape[2] - 1  # (s, d): the inputs but the decision
     ut = p.u.transpose(0, 2, 1)
     vt = p.v.transpose(0, 2, 1)
     h = np.zeros((k_, 1, hid))
@@ -316,6 +318,6 @@ def member_rollouts(p: ElmanStack, history: FloatArray, current: FloatArray,
     a_all = programs.astype(np.float64)
     for j in range(steps):
         g = np.tanh(last @ w_s + a_all[None, :, j: j + 1] @ w_a + p.b[:, None, :] + g @ ut)
-        last = _sigmoid(g @ vt + p.c[:, None, :])
+        last = p.head.outputs(g @ vt + p.c[:, None, :])
         out[:, :, j] = last
     return out

@@ -75,7 +75,11 @@ def load_model(path: str | Path) -> tuple[Model, EfsmDataset, dict[str, Any]]:
     check_header(blob, path, FORMAT, VERSION, ModelFileError)
     try:
         cfg = blob["config"]
-        model = make_model(str(blob["kind"]), int(cfg["n_s"]), int(cfg["hidden"]), seed=0)
+        # files from before the output heads hold the chapter's sigmoid one
+        levels = cfg.get("levels", (0.5, 1.0))
+        model = make_model(str(blob["kind"]), int(cfg["n_s"]), int(cfg["hidden"]), seed=0,
+                           head=cfg.get("head", "sigmoid"),
+                           levels=(float(levels[0]), float(levels[1])))
         model.load_state_dict(blob["state"])
         data = EfsmDataset.model_validate_json(blob["data"])
     except ValidationError as e:

@@ -1,4 +1,5 @@
-"""Batch training on the whole sequence: every iteration one gradient step on the full MSE.
+"""Batch training on the whole sequence: every iteration one gradient step on the full MSE
+(the chapter's sigmoid output head; another head trains on its own loss, `heads.py`).
 
 Two regimes, one switch (`TrainConfig.regime`): the project's default (windows from a blank
 context, input noise, Adam, an ensemble with closed-loop selection; see `TrainConfig`) and
@@ -34,6 +35,7 @@ from controller.efsm.models.ensemble import (
 )
 from controller.efsm.models.forecaster import IntArray
 from controller.efsm.models.gru import GruConfig, GruNet
+from controller.efsm.models.heads import HeadName
 from controller.progress import Progress
 
 DTYPE = torch.float64
@@ -158,11 +160,16 @@ class TrainResult:
     optimiser: str = "adam"  # "gd": the chapter's plain gradient descent
 
 
-def make_model(kind: str, n_s: int, hidden: int, seed: int) -> ElmanNet | GruNet:
+def make_model(kind: str, n_s: int, hidden: int, seed: int, head: HeadName = "sigmoid",
+               levels: tuple[float, float] = (0.5, 1.0)) -> ElmanNet | GruNet:
+    """A fresh network; `head` and `levels` (the symbols' observed and reached levels) are
+    the Elman network's output layer (`heads.py`; the GRU has the sigmoid one only)."""
     gen = torch.Generator().manual_seed(seed)
     if kind == "elman":
-        return ElmanNet(ElmanConfig(n_s=n_s, hidden=hidden), gen)
+        return ElmanNet(ElmanConfig(n_s=n_s, hidden=hidden, head=head, levels=levels), gen)
     if kind == "gru":
+        if head != "sigmoid":
+            raise ValueError(f"the GRU has the sigmoid output head only, not {head!r}")
         return GruNet(GruConfig(n_s=n_s, hidden=hidden), gen)
     raise ValueError(f"model kind {kind!r}: expected 'elman' or 'gru'")
 
@@ -373,7 +380,7 @@ def train_round(prev: Ensemble | None, data: EfsmDataset, config: TrainConfig,
         rounds = 0
     else:
         net_config, members, rounds = prev.config, prev.members, prev.rounds
-        stack = ElmanStack(*(a.copy() for a in prev.stack.arrays()))
+        stack = prev.stack.with_arrays([a.copy() for a in prev.stack.arrays()])
     noise = np.zeros(xw.shape[-1])
     noise[: data.n_s + 1] = config.input_noise
     trainer = StackTrainer(stack, xw.numpy(), yw.numpy(), config.iterations,
