@@ -47,7 +47,11 @@ class ScaleSize:
     #: 0.84 against 0.99 / 0.94 / 0.87, N = 3 0.96 / 0.95 / 0.92 against 0.97 / 0.93 / 0.88;
     #: 64 units were no better at N = 10 (bench/RESULTS.md, issue 15, round 6)
     hidden: int = 32
-    head: str = "sigmoid"  # the model's output layer (`controller.efsm.models.heads`)
+    #: the model's output layer (`controller.efsm.models.heads`; the on-line learner's stays
+    #: the sigmoid one). On five N = 10, K = 3 layouts the symbol head was ahead at h1 on all,
+    #: at h5 by −0.008 / +0.112 / +0.123 / +0.017 / +0.042 (seeds 1, 7, 8, 21, 22); at N = 3, 5
+    #: within 0.01; at K = 10 0.007 lower at h5 (bench/RESULTS.md, issue 15, round 10)
+    head: str = "symbols"
     gru_iterations: int = 2000  # the GRU baseline (`fit_baselines`' default; its size: `hidden`'s)
     test_bps: int = 60  # the held-out run
     horizon: int = 10  # evaluation

@@ -41,6 +41,7 @@ def test_line_shape_and_numbers(line: dict[str, Any]) -> None:
     assert data["meta"]["exploration"]["training"]["hidden"] == SIZE.hidden
     model, _, _ = load_model(Path(line["arena"]).parent / "model-n3-k3-s1.pt")
     assert model.config.hidden == SIZE.hidden
+    assert model.config.head == SIZE.head == "symbols"  # the pipeline's output head
     # a fixed budget: exactly that many BPs, and the rule did not stop it
     assert line["bps"] == BPS
     assert line["stopped_by"] == "budget" and line["stopped_by_rule"] is False
@@ -57,7 +58,9 @@ def test_line_shape_and_numbers(line: dict[str, Any]) -> None:
     # every landmark is reachable (the arena was validated), so no (start, goal) is dropped
     assert plan["cases"] == plan["starts"] * len(plan["goals"])
     assert 0.0 <= plan["success_rate"] <= 1.0
-    assert plan["median_ratio"] is None or plan["median_ratio"] >= 1.0 - 1e-9
+    # the optimum is the true graph's one sample per arc, so an execution of that very
+    # program may come out a little shorter (`quality.optimal`): below 1, but not far
+    assert plan["median_ratio"] is None or 0.9 <= plan["median_ratio"] <= 3.0
     stages = line["seconds"]
     assert list(stages) == ["generate", "explore", "train", "test_runs", "baselines",
                             "evaluate", "planning", "total"]
