@@ -20,6 +20,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from controller.efsm.models.heads import HEADS, HeadName
+
 if TYPE_CHECKING:
     from controller.efsm.data.dataset import EfsmDataset
     from controller.efsm.evaluation.heldout import TestRuns
@@ -51,7 +53,7 @@ class ScaleSize:
     #: the sigmoid one). On five N = 10, K = 3 layouts the symbol head was ahead at h1 on all,
     #: at h5 by −0.008 / +0.112 / +0.123 / +0.017 / +0.042 (seeds 1, 7, 8, 21, 22); at N = 3, 5
     #: within 0.01; at K = 10 0.007 lower at h5 (bench/RESULTS.md, issue 15, round 10)
-    head: str = "symbols"
+    head: HeadName = "symbols"
     gru_iterations: int = 2000  # the GRU baseline (`fit_baselines`' default; its size: `hidden`'s)
     test_bps: int = 60  # the held-out run
     horizon: int = 10  # evaluation
@@ -59,6 +61,10 @@ class ScaleSize:
     plan_horizon: int = 5  # `planning_quality`'s defaults
     plan_budget: int = 8
     warmup: int = 3
+
+    def __post_init__(self) -> None:
+        if self.head not in HEADS:  # a sweep or a script may build one from text
+            raise ValueError(f"output head {self.head!r}: expected one of {', '.join(HEADS)}")
 
 
 def accuracy(horizons: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:

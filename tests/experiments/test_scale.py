@@ -153,3 +153,9 @@ def test_arenas_in_parallel_give_the_lines_of_one_after_the_other(
     assert lines[1]["layout_seed"] != line["layout_seed"]  # seed 2: another layout
     with pytest.raises(ValueError, match="jobs"):
         next(run_scale([(3, 3, 600)], 1, tmp_path, SIZE, jobs=0))
+
+
+def test_a_size_names_a_bad_output_head() -> None:
+    with pytest.raises(ValueError, match="output head 'softmax'"):
+        ScaleSize(head="softmax")  # type: ignore[arg-type]
+    assert ScaleSize().head == "symbols"
