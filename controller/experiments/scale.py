@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from controller.efsm.models.heads import HEADS, HeadName
+from controller.efsm.models.heads import HeadName, check_head
 
 if TYPE_CHECKING:
     from controller.efsm.data.dataset import EfsmDataset
@@ -63,8 +63,7 @@ class ScaleSize:
     warmup: int = 3
 
     def __post_init__(self) -> None:
-        if self.head not in HEADS:  # a sweep or a script may build one from text
-            raise ValueError(f"output head {self.head!r}: expected one of {', '.join(HEADS)}")
+        check_head(self.head)  # a sweep or a script may build one from text
 
 
 def accuracy(horizons: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:

@@ -20,6 +20,7 @@ from controller.efsm.models.ensemble import (
 from controller.efsm.models.forecaster import all_programs, rollout_programs
 from controller.efsm.models.train import TrainConfig, make_model, train, windows
 from controller.efsm.truth.graph import chapter_graph
+from tests.efsm.helpers import assert_matches_autograd, plain_forward
 
 DATA = chapter_graph().walk(30, np.random.default_rng(3), noise_s=0.03, noise_d=0.02)
 
@@ -41,19 +42,9 @@ def test_gradients_match_autograd() -> None:
     x[..., -1] = rng.integers(0, 2, (3, 7, 5))
     y = rng.random((7, 5, 4))
     loss, grads = loss_and_grads(p, x, y)
-    w, b, u, v, c = (torch.tensor(a, requires_grad=True) for a in p.arrays())
-    h = torch.zeros(3, 5, 6, dtype=torch.float64)
-    outs = []
-    for t in range(7):  # the Elman network written plainly, per member
-        h = torch.tanh(torch.tensor(x[:, t]) @ w.transpose(1, 2) + b[:, None]
-                       + h @ u.transpose(1, 2))
-        outs.append(torch.sigmoid(h @ v.transpose(1, 2) + c[:, None]))
-    ref = ((torch.stack(outs, 1) - torch.tensor(y)[None]) ** 2).mean(dim=(1, 2, 3))
-    ref.sum().backward()  # type: ignore[no-untyped-call]
-    np.testing.assert_allclose(loss, ref.detach().numpy(), rtol=1e-12)
-    for g, t in zip(grads, (w, b, u, v, c), strict=True):
-        assert t.grad is not None
-        np.testing.assert_allclose(g, t.grad.numpy(), rtol=1e-10, atol=1e-15)
+    params, z = plain_forward(p, x)
+    ref = ((torch.sigmoid(z) - torch.tensor(y)[None]) ** 2).mean(dim=(1, 2, 3))
+    assert_matches_autograd(loss, grads, ref, params)
 
 
 def test_each_member_trains_as_if_alone() -> None:

@@ -18,6 +18,7 @@ from controller.efsm.models.train import TrainConfig, make_model, train
 from controller.efsm.truth.graph import chapter_graph
 from controller.experiments.efsm import train_run
 from controller.experiments.errors import InputError
+from tests.efsm.helpers import assert_matches_autograd, plain_forward
 
 DATA = chapter_graph().walk(40, np.random.default_rng(5), noise_s=0.03, noise_d=0.02)
 SCHEME = SymbolScheme()
@@ -33,24 +34,13 @@ def test_symbol_head_gradients_match_autograd() -> None:
                         rng.random((5, 4, 1))], axis=-1)
     y[..., :3] += rng.normal(0, 0.03, (5, 4, 3))  # measured, not clean
     loss, grads = loss_and_grads(p, x, y)
-    w, b, u, v, c = (torch.tensor(a, requires_grad=True) for a in p.arrays())
-    h = torch.zeros(2, 4, 6, dtype=torch.float64)
-    zs = []
-    for t in range(5):
-        h = torch.tanh(torch.tensor(x[:, t]) @ w.transpose(1, 2) + b[:, None]
-                       + h @ u.transpose(1, 2))
-        zs.append(h @ v.transpose(1, 2) + c[:, None])
-    z = torch.stack(zs, 1)  # (K, L, B, 7)
+    params, z = plain_forward(p, x)  # (K, L, B, 7)
     target = torch.tensor(SymbolHead(3).symbol_index(y[..., :3]))
     ce = torch.nn.functional.cross_entropy(
         z[..., :6].reshape(-1, 6), target.expand(2, 5, 4).reshape(-1), reduction="none")
     d_err = torch.sigmoid(z[..., 6]) - torch.tensor(y[..., 3])
     ref = ce.reshape(2, -1).mean(dim=1) + D_WEIGHT * (d_err ** 2).reshape(2, -1).mean(dim=1)
-    ref.sum().backward()  # type: ignore[no-untyped-call]
-    np.testing.assert_allclose(loss, ref.detach().numpy(), rtol=1e-12)
-    for g, t in zip(grads, (w, b, u, v, c), strict=True):
-        assert t.grad is not None
-        np.testing.assert_allclose(g, t.grad.numpy(), rtol=1e-10, atol=1e-15)
+    assert_matches_autograd(loss, grads, ref, params)
 
 
 def test_nearest_symbol_and_outputs_name_a_symbol() -> None:

@@ -22,7 +22,7 @@ import torch
 from torch import Tensor, nn
 
 from controller.efsm.models.forecaster import FloatArray, IntArray
-from controller.efsm.models.heads import HEADS, Head, HeadName, make_head
+from controller.efsm.models.heads import LEVELS, Head, HeadName, check_head, make_head
 
 DTYPE = torch.float64
 
@@ -32,13 +32,12 @@ class ElmanConfig:
     n_s: int = 3  # sensory channels
     hidden: int = 8  # hidden units = context units
     head: HeadName = "sigmoid"  # the output layer (`heads.py`)
-    levels: tuple[float, float] = (0.5, 1.0)  # the symbols' observed and reached levels
+    levels: tuple[float, float] = LEVELS  # the symbols' observed and reached levels
 
     def __post_init__(self) -> None:
         if self.n_s < 1 or self.hidden < 1:
             raise ValueError(f"sizes must be positive: {self}")
-        if self.head not in HEADS:
-            raise ValueError(f"output head {self.head!r}: expected one of {', '.join(HEADS)}")
+        check_head(self.head)
 
     @property
     def output_head(self) -> Head:
@@ -101,7 +100,7 @@ class ElmanNet(nn.Module):
 
     def readout(self, z: Tensor) -> Tensor:
         """The predicted (s, d) from the output units' pre-activations."""
-        if self.head.name == "sigmoid":
+        if self.head.name == "sigmoid":  # torch's own: the chapter's numbers to the last bit
             return torch.sigmoid(z)
         return torch.from_numpy(self.head.outputs(z.numpy()))
 

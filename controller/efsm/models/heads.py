@@ -31,6 +31,7 @@ import numpy.typing as npt
 FloatArray = npt.NDArray[np.float64]
 HeadName = Literal["sigmoid", "symbols"]
 HEADS: tuple[HeadName, ...] = ("sigmoid", "symbols")
+LEVELS = (0.5, 1.0)  # the symbol scheme's default observed and reached levels
 #: weight of d's squared error beside the symbols' cross-entropy (the MSE of d is ~0.01 where
 #: the cross-entropy is ~0.2; 1 and 5 gave h5 within 0.01 of each other, round 10)
 D_WEIGHT = 5.0
@@ -65,8 +66,8 @@ class SigmoidHead:
 @dataclass(frozen=True)
 class SymbolHead:
     n_s: int
-    observed: float = 0.5
-    reached: float = 1.0
+    observed: float = LEVELS[0]
+    reached: float = LEVELS[1]
     name: HeadName = "symbols"
 
     def units(self, n_s: int) -> int:
@@ -115,10 +116,13 @@ Head = SigmoidHead | SymbolHead
 SIGMOID = SigmoidHead()
 
 
-def make_head(name: str, n_s: int, levels: tuple[float, float] = (0.5, 1.0)) -> Head:
+def check_head(name: str) -> None:
+    """ValueError naming `name` unless it is one of `HEADS`."""
+    if name not in HEADS:
+        raise ValueError(f"output head {name!r}: expected one of {', '.join(HEADS)}")
+
+
+def make_head(name: str, n_s: int, levels: tuple[float, float] = LEVELS) -> Head:
     """The head called `name`; `levels` (observed, reached) are the symbol scheme's."""
-    if name == "sigmoid":
-        return SigmoidHead()
-    if name == "symbols":
-        return SymbolHead(n_s, levels[0], levels[1])
-    raise ValueError(f"output head {name!r}: expected one of {', '.join(HEADS)}")
+    check_head(name)
+    return SigmoidHead() if name == "sigmoid" else SymbolHead(n_s, levels[0], levels[1])

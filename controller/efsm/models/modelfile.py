@@ -17,6 +17,7 @@ from pydantic import ValidationError
 from controller.efsm.data.dataset import EfsmDataset
 from controller.efsm.models.elman import ElmanNet
 from controller.efsm.models.gru import GruNet
+from controller.efsm.models.heads import LEVELS
 from controller.efsm.models.train import make_model
 from controller.files import (
     TORCH,
@@ -76,7 +77,7 @@ def load_model(path: str | Path) -> tuple[Model, EfsmDataset, dict[str, Any]]:
     try:
         cfg = blob["config"]
         # files from before the output heads hold the chapter's sigmoid one
-        levels = cfg.get("levels", (0.5, 1.0))
+        levels = cfg.get("levels", LEVELS)
         model = make_model(str(blob["kind"]), int(cfg["n_s"]), int(cfg["hidden"]), seed=0,
                            head=cfg.get("head", "sigmoid"),
                            levels=(float(levels[0]), float(levels[1])))

@@ -35,7 +35,7 @@ from controller.efsm.models.ensemble import (
 )
 from controller.efsm.models.forecaster import IntArray
 from controller.efsm.models.gru import GruConfig, GruNet
-from controller.efsm.models.heads import HeadName
+from controller.efsm.models.heads import LEVELS, HeadName
 from controller.progress import Progress
 
 DTYPE = torch.float64
@@ -161,7 +161,7 @@ class TrainResult:
 
 
 def make_model(kind: str, n_s: int, hidden: int, seed: int, head: HeadName = "sigmoid",
-               levels: tuple[float, float] = (0.5, 1.0)) -> ElmanNet | GruNet:
+               levels: tuple[float, float] = LEVELS) -> ElmanNet | GruNet:
     """A fresh network; `head` and `levels` (the symbols' observed and reached levels) are
     the Elman network's output layer (`heads.py`; the GRU has the sigmoid one only)."""
     gen = torch.Generator().manual_seed(seed)
