@@ -14,7 +14,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -178,6 +178,10 @@ class ColourBlob:
     cy: float
 
 
+#: the blob of a colour no pixel passed (one object: a frame seldom shows every colour)
+NO_BLOB = ColourBlob(0, 0.0, 0.0, 0.0)
+
+
 @dataclass(frozen=True)
 class CameraFeatures:
     blobs: dict[str, ColourBlob]  # one per configured colour, in `FeatureConfig.colours` order
@@ -255,24 +259,16 @@ def extract_features(frame: Frame, config: FeatureConfig | None = None) -> Camer
     plan = _plan(cfg)
     if plan is None:
         return extract_features_reference(frame, cfg)
-    colours, rows, hue, rules = plan
-    if hue:
-        from controller.pixels import hue_sums  # numba loads on first use, not on import
-
-        sums = np.empty((len(colours), 3), dtype=np.int64)
-        hue_sums(np.ascontiguousarray(frame), rules[0], rules[1], rules[2], rules[3], sums)
-    else:
-        from controller.pixels import colour_sums
-
-        sums = np.empty((3, 3), dtype=np.int64)
-        colour_sums(np.ascontiguousarray(frame), rules[0], rules[1], sums)
+    colours, rows, kernel, rules = plan
+    sums = np.empty((len(rules[0]), 3), dtype=np.int64)
+    kernel(np.ascontiguousarray(frame), *rules, sums)
     height, width = frame.shape[:2]
     table = sums.tolist()
     blobs: dict[str, ColourBlob] = {}
     for colour, row in zip(colours, rows, strict=True):
         count, sum_x, sum_y = table[row]
         if count == 0:
-            blobs[colour] = ColourBlob(0, 0.0, 0.0, 0.0)
+            blobs[colour] = NO_BLOB
             continue
         # as `_blob`: pixel centres mapped so the image spans exactly [-1, 1]
         cx = (sum_x / count + 0.5) / width * 2.0 - 1.0
@@ -281,10 +277,11 @@ def extract_features(frame: Frame, config: FeatureConfig | None = None) -> Camer
     return CameraFeatures(blobs, width, height)
 
 
-#: colours, the row of each in the compiled pass's sums, whether it is the hue pass, its
-#: arrays (dominance: min levels and margins of red, green, blue; hue: min levels, margins,
-#: hues, half widths, one per colour)
-_Plan = tuple[tuple[str, ...], tuple[int, ...], bool, tuple[npt.NDArray[np.int64], ...]]
+#: colours, the row of each in the compiled pass's sums, the pass, its arrays before the sums
+#: (dominance, `colour_sums`: min levels and margins of red, green, blue; hue, `hue_sums`: min
+#: levels, margins, hues, half widths, one per colour)
+_Plan = tuple[tuple[str, ...], tuple[int, ...], Callable[..., None],
+              tuple[npt.NDArray[np.int64], ...]]
 _PLANS: dict[int, tuple[FeatureConfig, _Plan | None]] = {}
 
 
@@ -294,17 +291,19 @@ def _plan(cfg: FeatureConfig) -> _Plan | None:
     known = _PLANS.get(id(cfg))
     if known is not None and known[0] is cfg:
         return known[1]
+    from controller.pixels import colour_sums, hue_sums  # numba loads on first use
+
     rules = [cfg.thresholds[c] for c in cfg.colours]
     plan: _Plan | None = None
     if all(isinstance(r, HueThreshold) for r in rules):
         hues = [r for r in rules if isinstance(r, HueThreshold)]
-        plan = (cfg.colours, tuple(range(len(rules))), True, tuple(
+        plan = (cfg.colours, tuple(range(len(rules))), hue_sums, tuple(
             np.array(v, dtype=np.int64) for v in (
                 [r.min_level for r in hues], [r.margin for r in hues], [r.hue for r in hues],
                 [r.half_width for r in hues])))
     elif all(isinstance(r, ColourThreshold) and r.ratio == 0 for r in rules):
         by_channel = [cfg.thresholds.get(c, ColourThreshold()) for c in COLOURS]
-        plan = (cfg.colours, tuple(_CHANNEL[c] for c in cfg.colours), False, (
+        plan = (cfg.colours, tuple(_CHANNEL[c] for c in cfg.colours), colour_sums, (
             np.array([r.min_level for r in by_channel], dtype=np.int64),
             np.array([r.margin for r in by_channel], dtype=np.int64)))
     if len(_PLANS) > 64:  # configs made per call (e.g. the default) must not pile up
@@ -332,7 +331,7 @@ def _blob(mask: npt.NDArray[np.bool_], xs: npt.NDArray[np.int_], ys: npt.NDArray
           width: int, height: int) -> ColourBlob:
     count = int(mask.sum())
     if count == 0:
-        return ColourBlob(0, 0.0, 0.0, 0.0)
+        return NO_BLOB
     # Pixel centres mapped so the image spans exactly [-1, 1].
     cx = float((xs[mask].mean() + 0.5) / width * 2.0 - 1.0)
     cy = float((ys[mask].mean() + 0.5) / height * 2.0 - 1.0)
@@ -352,11 +351,12 @@ def normalise_proximity(raw: Sequence[int] | npt.ArrayLike, floor: int = 0) -> F
         raise ValueError(f"proximity floor must be within 0..{MAX_READING - 1}, got {floor}")
     if isinstance(raw, tuple) and raw and all(type(v) is int for v in raw) and \
             min(raw) >= 0 and max(raw) <= MAX_READING:
-        # A driver's readings, checked in Python: numpy's checks cost more than the division.
-        # Without a floor, max(r − 0, 0) is r itself, so r / 1023 is the same number.
-        values = np.array(raw, dtype=np.float64)
-        norm = values / MAX_READING if floor == 0 else \
-            np.maximum(values - floor, 0.0) / (MAX_READING - floor)
+        # A driver's readings, checked and divided in Python: numpy's checks and three
+        # whole-array operations cost more than eight divisions. The same numbers: r − floor
+        # and the span are exact integers, and both int / int and float64 division give the
+        # correctly rounded quotient of the same two values.
+        span = MAX_READING - floor
+        norm = np.array([(r - floor if r > floor else 0) / span for r in raw])
         norm.setflags(write=False)
         return norm
     values = np.array(raw, dtype=np.float64)

@@ -313,8 +313,11 @@ class ControlLoop:
         behaviour = self.behaviour
         command = behaviour.step(obs)
         limit = self.robot.model.max_speed
-        command = WheelCommand(max(-limit, min(limit, int(command.left))),
-                               max(-limit, min(limit, int(command.right))))
+        left, right = command.left, command.right
+        if not (type(command) is WheelCommand and type(left) is int and type(right) is int
+                and -limit <= left <= limit and -limit <= right <= limit):
+            command = WheelCommand(max(-limit, min(limit, int(left))),
+                                   max(-limit, min(limit, int(right))))
         await self.robot.set_speed(command.left, command.right)
         self._last_command = command
         self._commanded_at = self.clock.now()

@@ -87,6 +87,8 @@ def check_pair(what: str, left: object, right: object, lo: int, hi: int) -> tupl
 
     Any integer type (a numpy integer too) is accepted; bool, float and str are not.
     """
+    if type(left) is int and type(right) is int and lo <= left <= hi and lo <= right <= hi:
+        return left, right  # every control step's case, in a few comparisons
     out: list[int] = []
     for name, value in (("left", left), ("right", right)):
         if isinstance(value, bool) or not hasattr(value, "__index__"):

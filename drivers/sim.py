@@ -1,10 +1,15 @@
 """In-process drivers on a simulated world: lock-step, as fast as the CPU allows.
 
 `SimRobot` speaks the serial protocol to the same `sim_backend.firmware.Firmware` that the
-serial emulator serves: each call is encoded and validated as a command line, answered by the
-firmware and decoded as a reply line (only the port and the framer are left out; a command
-line already sent once is not encoded again, as it would come out the same), so a behaviour
-sees the same replies in process and over a pty. Time is a `SimClock`: waiting until
+serial emulator serves: each call is validated as a command line against the command table
+(a line already sent once is not encoded again, as it would come out the same), answered by
+the firmware, and its reply validated against the table as `decode_reply` would check its
+line, so a behaviour sees the same replies in process and over a pty. The reply's text itself
+is left out by default: formatting and parsing it cost a quarter of an in-process control
+step, and `protocol.make_reply` gives the values its line decodes to
+(`tests/drivers/test_sim_wire.py` runs the same explorations both ways). `wire=True` keeps
+the text: every reply is encoded as its line and decoded again (only the port and the framer
+are left out). Time is a `SimClock`: waiting until
 a deadline runs the world for exactly that long, so a control loop is reproducible from the
 world's seed.
 """
@@ -14,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,12 +32,14 @@ from drivers.base import (
     Robot,
     RobotArgumentError,
     RobotProtocolError,
+    Sensing,
     Version,
     check_counters,
     check_positions,
     check_speeds,
 )
 from protocol import (
+    COMMANDS,
     DEFAULT_ERROR_FORMS,
     Command,
     ErrorForms,
@@ -57,11 +65,31 @@ def _command(letter: str, *args: Value) -> Command:
     return decode_command(encode_command(letter, *args).removesuffix(b"\r"))
 
 
+def _reads_as_reply(forms: ErrorForms) -> bool:
+    """Whether an error line of `forms` starts as some command's reply does."""
+    letters = {spec.reply_letter for spec in COMMANDS.values()}
+    lines = (forms.unknown_command, forms.protocol_error, *forms.extra)
+    return any(line.split(",")[0] in letters for line in lines)
+
+
+#: wall seconds between a lone `SimClock`'s yields to the event loop
+YIELD_EVERY_S = 0.001
+
+
 class SimClock:
-    """Simulated seconds. `sleep_until` runs the world up to the deadline, then yields."""
+    """Simulated seconds. `sleep_until` runs the world up to the deadline, then yields to the
+    event loop: every time while other tasks run on it (telemetry, the live page), else once
+    a millisecond of wall time (`YIELD_EVERY_S`), when it also looks again for other tasks.
+
+    Why not always: a lock-step control step takes a fifth of a millisecond, and a round trip
+    through the event loop was a twentieth of it; with no other task it serves only signal
+    handlers, cancellation and executor results, which a millisecond does not delay. The
+    simulated run itself does not depend on when the loop yields."""
 
     def __init__(self, firmware: Firmware) -> None:
         self.firmware = firmware
+        self._look_at = 0.0  # perf_counter() from which the next call yields and looks
+        self._alone = False
 
     def now(self) -> float:
         return self.firmware.time
@@ -70,7 +98,13 @@ class SimClock:
         delay = deadline - self.firmware.time
         if delay > 0:
             self.firmware.advance(delay)
-        await asyncio.sleep(0)
+        wall = time.perf_counter()
+        if wall >= self._look_at:
+            self._look_at = wall + YIELD_EVERY_S
+            self._alone = len(asyncio.all_tasks()) <= 1
+            await asyncio.sleep(0)
+        elif not self._alone:
+            await asyncio.sleep(0)
 
 
 @dataclass(frozen=True)
@@ -88,6 +122,10 @@ class SimRobot(Robot):
     new speed command takes effect — the sensing-to-actuation latency of a robot behind a link
     (0: the command acts at the instant of the sensing that chose it).
 
+    `wire`: encode every reply as its ASCII line and decode it again (the module docstring);
+    taken whenever one of `forms`' error lines could also read as a reply, as then only the
+    line says which of the two the host takes it for.
+
     Keeps the `drivers.base.Robot` contract; it never times out or disconnects, and answers
     even when not open (a test may read a closed robot's state).
     """
@@ -95,11 +133,13 @@ class SimRobot(Robot):
     in_process = True
 
     def __init__(self, world: World, *, seed: int = 0,
-                 forms: ErrorForms = DEFAULT_ERROR_FORMS, command_delay_s: float = 0.0) -> None:
+                 forms: ErrorForms = DEFAULT_ERROR_FORMS, command_delay_s: float = 0.0,
+                 wire: bool = False) -> None:
         if not (math.isfinite(command_delay_s) and command_delay_s >= 0):
             raise RobotArgumentError(
                 f"command delay must be a non-negative number of seconds, got {command_delay_s}")
         self.command_delay_s = command_delay_s
+        self.wire = wire or _reads_as_reply(forms)
         self.world = world
         self.model = world.model
         self.firmware = Firmware(world, forms=forms, rng=firmware_rng(seed))
@@ -120,8 +160,11 @@ class SimRobot(Robot):
         except ProtocolError as exc:
             raise RobotArgumentError(f"invalid command {letter}{args}: {exc}") from exc
         try:
-            line = self.firmware.handle(command).removesuffix(b"\r\n")
-            reply = decode_reply(letter, line, self.firmware.forms)
+            if self.wire:
+                line = self.firmware.handle(command).removesuffix(b"\r\n")
+                reply = decode_reply(letter, line, self.firmware.forms)
+            else:
+                reply = self.firmware.respond(command)
         except ProtocolError as exc:
             raise RobotProtocolError(f"{letter}{args}: {exc}") from exc
         if isinstance(reply, ErrorReply):
@@ -140,6 +183,10 @@ class SimRobot(Robot):
 
     async def read_proximity(self) -> tuple[int, ...]:
         return self._call("N").ints()
+
+    async def sense(self) -> Sensing:
+        # The base class's two reads, in its order, without a coroutine for each.
+        return Sensing(self._call("N").ints(), self._pair("H"))
 
     async def read_ambient(self) -> tuple[int, ...]:
         return self._call("O").ints()

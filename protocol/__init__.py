@@ -12,6 +12,7 @@ from protocol.codec import (
     encode_command,
     encode_error,
     encode_reply,
+    make_reply,
 )
 from protocol.commands import COMMANDS, CommandSpec, Field, Kind
 from protocol.errors import (
@@ -36,5 +37,5 @@ __all__ = [
     "MalformedReply", "OutOfRange", "ProtocolError", "Refused", "Reply", "RobotEvent", "RobotModel",
     "RobotSession", "SensorPose", "Stray", "UnknownCommand", "Value", "WrongArity",
     "decode_command", "decode_reply", "encode_command", "encode_error", "encode_reply",
-    "load_robot_model",
+    "load_robot_model", "make_reply",
 ]

@@ -260,5 +260,21 @@ def encode_reply(letter: str, *values: Value) -> bytes:
     return raw + REPLY_END
 
 
+def make_reply(letter: str, *values: Value) -> Reply:
+    """The reply to command `letter` with these fields, validated as `encode_reply` validates
+    them: the `Reply` that `decode_reply` gives for `encode_reply`'s line, without the line.
+    An in-process robot answers with it (`drivers.sim.SimRobot`); plain in-range integers,
+    a control step's whole traffic, take the table's fast path and no text at all."""
+    fast_reply = _INT_FIELDS[letter][1]
+    if fast_reply is not None and fast_reply.holds(values):
+        return Reply(letter, values)  # str() then int() of a plain int is that int
+    line = encode_reply(letter, *values)
+    reply = decode_reply(letter, line.removesuffix(REPLY_END))
+    if isinstance(reply, ErrorReply):  # a text field may not make a reply read as an error
+        raise MalformedReply(f"reply {COMMANDS[letter].reply_letter} reads as an error line",
+                             line)
+    return reply
+
+
 def encode_error(text: str) -> bytes:
     return text.encode("ascii") + REPLY_END

@@ -24,10 +24,13 @@ from protocol import (
     BadLine,
     Command,
     ErrorForms,
+    ErrorReply,
+    Reply,
     RobotModel,
     RobotSession,
     encode_error,
     encode_reply,
+    make_reply,
 )
 from protocol.codec import TURRET_UNSUPPORTED_REPLY
 
@@ -115,8 +118,10 @@ class FirmwareState:
 class Firmware:
     """A Khepera's microcontroller on a simulated world.
 
-    `handle(cmd)` answers one decoded command; `receive(data)` takes raw bytes as a stream
-    (framing and error replies by `protocol.RobotSession`) and returns the reply bytes.
+    `handle(cmd)` answers one decoded command with its reply line; `respond(cmd)` with the
+    reply that line decodes to (the handlers build it, `handle` encodes it); `receive(data)`
+    takes raw bytes as a stream (framing and error replies by `protocol.RobotSession`) and
+    returns the reply bytes.
     `advance(dt)` runs the controller and the world for dt seconds, in whole 10 ms ticks (the
     remainder is carried to the next call, so many short advances sum exactly).
     """
@@ -156,51 +161,59 @@ class Firmware:
 
     def handle(self, cmd: Command) -> bytes:
         """The reply line to one valid command (arguments already range-checked)."""
+        reply = self._handlers[cmd.letter](cmd.args)
+        if isinstance(reply, ErrorReply):
+            return encode_error(reply.text)
+        return encode_reply(cmd.letter, *reply.values)
+
+    def respond(self, cmd: Command) -> Reply | ErrorReply:
+        """The reply to one valid command as the host decodes `handle`'s line, without the
+        line (an in-process host: `drivers.sim.SimRobot`)."""
         return self._handlers[cmd.letter](cmd.args)
 
-    def _a(self, args: tuple[Any, ...]) -> bytes:
+    def _a(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
         self.state.speed_gains = (args[0], args[1], args[2])
-        return encode_reply("A")
+        return make_reply("A")
 
-    def _b(self, args: tuple[Any, ...]) -> bytes:
-        return encode_reply("B", BIOS_VERSION, PROTOCOL_VERSION)
+    def _b(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
+        return make_reply("B", BIOS_VERSION, PROTOCOL_VERSION)
 
-    def _c(self, args: tuple[Any, ...]) -> bytes:
+    def _c(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
         start = self.state.command_speed if not self.state.speed_mode else tuple(
             float(v) for v in self.world.measured_speed())
         st = self.state
         st.speed_mode, st.position_target = False, (args[0], args[1])
         st.command_speed, st.held = (start[0], start[1]), (False, False)
-        return encode_reply("C")
+        return make_reply("C")
 
-    def _d(self, args: tuple[Any, ...]) -> bytes:
+    def _d(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
         self._speed_mode(float(args[0]), float(args[1]))
-        return encode_reply("D")
+        return make_reply("D")
 
-    def _e(self, args: tuple[Any, ...]) -> bytes:
-        return encode_reply("E", *self.world.measured_speed())
+    def _e(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
+        return make_reply("E", *self.world.measured_speed())
 
-    def _f(self, args: tuple[Any, ...]) -> bytes:
+    def _f(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
         self.state.position_gains = (args[0], args[1], args[2])
-        return encode_reply("F")
+        return make_reply("F")
 
-    def _g(self, args: tuple[Any, ...]) -> bytes:
+    def _g(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
         self.world.set_encoders(wrap_int32(args[0]), wrap_int32(args[1]))
-        return encode_reply("G")
+        return make_reply("G")
 
-    def _h(self, args: tuple[Any, ...]) -> bytes:
-        return encode_reply("H", *self.world.encoders())
+    def _h(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
+        return make_reply("H", *self.world.encoders())
 
-    def _i(self, args: tuple[Any, ...]) -> bytes:
+    def _i(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
         noise = int(self.rng.integers(-AD_NOISE, AD_NOISE + 1))
-        return encode_reply("I", min(1023, max(0, AD_CHANNELS[args[0]] + noise)))
+        return make_reply("I", min(1023, max(0, AD_CHANNELS[args[0]] + noise)))
 
-    def _j(self, args: tuple[Any, ...]) -> bytes:
+    def _j(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
         profile = (Profile(args[0], args[1]), Profile(args[2], args[3]))
         self.state.profile = profile
-        return encode_reply("J")
+        return make_reply("J")
 
-    def _k(self, args: tuple[Any, ...]) -> bytes:
+    def _k(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
         fields: list[int] = []
         if self.state.speed_mode:
             measured = self.world.measured_speed()
@@ -212,39 +225,39 @@ class Firmware:
             for target, position, held in zip(self.state.position_target, encoders,
                                               self.state.held, strict=True):
                 fields += [int(held), 0, wrap_int32(target - position)]
-        return encode_reply("K", *fields)
+        return make_reply("K", *fields)
 
-    def _l(self, args: tuple[Any, ...]) -> bytes:
+    def _l(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
         led, action = args
         leds = list(self.state.leds)
         leds[led] = not leds[led] if action == 2 else bool(action)
         self.state.leds = (leds[0], leds[1])
-        return encode_reply("L")
+        return make_reply("L")
 
-    def _n(self, args: tuple[Any, ...]) -> bytes:
-        return encode_reply("N", *self._sensor("N", self.world.proximity))
+    def _n(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
+        return make_reply("N", *self._sensor("N", self.world.proximity))
 
-    def _o(self, args: tuple[Any, ...]) -> bytes:
-        return encode_reply("O", *self._sensor("O", self.world.ambient))
+    def _o(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
+        return make_reply("O", *self._sensor("O", self.world.ambient))
 
-    def _p(self, args: tuple[Any, ...]) -> bytes:
+    def _p(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
         # No PWM model: full duty cycle runs the motor at the preset's maximum speed.
         scale = self.model.max_speed / 255.0
         self._speed_mode(args[0] * scale, args[1] * scale)
-        return encode_reply("P")
+        return make_reply("P")
 
-    def _r(self, args: tuple[Any, ...]) -> bytes:
-        return encode_reply("R", self.state.bus[args[0]])
+    def _r(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
+        return make_reply("R", self.state.bus[args[0]])
 
-    def _w(self, args: tuple[Any, ...]) -> bytes:
+    def _w(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
         data, address = args
         bus = bytearray(self.state.bus)
         bus[address] = data
         self.state.bus = bytes(bus)
-        return encode_reply("W")
+        return make_reply("W")
 
-    def _t(self, args: tuple[Any, ...]) -> bytes:
-        return encode_error(TURRET_UNSUPPORTED_REPLY)
+    def _t(self, args: tuple[Any, ...]) -> Reply | ErrorReply:
+        return ErrorReply(TURRET_UNSUPPORTED_REPLY)
 
     def _speed_mode(self, left: float, right: float) -> None:
         st = self.state

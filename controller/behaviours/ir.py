@@ -6,9 +6,8 @@ inversion uses the table's points (piecewise linear), which is what the manual p
 
 from __future__ import annotations
 
+import bisect
 import math
-
-import numpy as np
 
 from protocol.robot_model import RobotModel
 
@@ -21,33 +20,38 @@ class IRGeometry:
     def __init__(self, model: RobotModel) -> None:
         self.model = model
         table = sorted(model.ir.table, key=lambda p: p[1])  # by reading, increasing
-        self._readings = np.array([r for _, r in table], dtype=float)
-        self._dists = np.array([d for d, _ in table], dtype=float)
-        self._min_reading = float(self._readings[0])
+        # Python floats, not numpy arrays: a behaviour asks a few times per control step, and
+        # numpy's per-call and per-scalar costs were most of each answer (the same float64
+        # arithmetic either way).
+        self._readings = [float(r) for _, r in table]
+        self._dists = [float(d) for d, _ in table]
+        self._min_reading = self._readings[0]
         self._poses = model.ir_sensors
+        #: per sensor (x, y, cos, sin) of its mounting, the body frame's mm
+        self._mounts = [(p.x_mm, p.y_mm, math.cos(math.radians(p.angle_deg)),
+                         math.sin(math.radians(p.angle_deg))) for p in self._poses]
 
     def distance(self, reading: int) -> float | None:
         """mm from the sensor to a white surface; None when the reading shows nothing."""
         if reading <= self._min_reading:
             return None
         # Flat parts of the table (equal readings) resolve to their farthest distance.
-        idx = int(np.searchsorted(self._readings, reading, side="left"))
+        idx = bisect.bisect_left(self._readings, reading)
         if idx >= len(self._readings):
-            return float(self._dists[-1])
+            return self._dists[-1]
         r0, r1 = self._readings[idx - 1], self._readings[idx]
         d0, d1 = self._dists[idx - 1], self._dists[idx]
         if r1 == r0:
-            return float(max(d0, d1))
-        return float(d0 + (reading - r0) / (r1 - r0) * (d1 - d0))
+            return max(d0, d1)
+        return float(d0 + (reading - r0) / (r1 - r0) * (d1 - d0))  # a float for numpy ints too
 
     def _reach(self, i: int, reading: int) -> tuple[float, float] | None:
         """Where sensor i's hit point lies in the body frame (x forward, y left), mm."""
         d = self.distance(reading)
         if d is None:
             return None
-        pose = self._poses[i]
-        a = math.radians(pose.angle_deg)
-        return pose.x_mm + d * math.cos(a), pose.y_mm + d * math.sin(a)
+        x, y, cos_a, sin_a = self._mounts[i]
+        return x + d * cos_a, y + d * sin_a
 
     def right_clearance(self, proximity: tuple[int, ...]) -> float | None:
         """Gap between the body's right side and a wall parallel to the heading, mm."""

@@ -73,6 +73,17 @@ def test_normalised_proximity_with_a_noise_floor() -> None:
     assert np.array_equal(normalise_proximity(raw), raw / 1023.0)
 
 
+@pytest.mark.parametrize("floor", [0, 1, 100, 511, 1022])
+def test_a_drivers_readings_normalise_as_an_array_of_them_does(floor: int) -> None:
+    # a tuple of ints takes the Python path, an array numpy's: the same float64s, bit for bit
+    readings = np.arange(1024)
+    for chunk in np.array_split(readings, 128):
+        as_tuple = normalise_proximity(tuple(chunk.tolist()), floor)
+        as_array = normalise_proximity(chunk, floor)
+        assert as_tuple.dtype == as_array.dtype == np.float64
+        assert as_tuple.tobytes() == as_array.tobytes()
+
+
 @pytest.mark.parametrize("bad", [-1, 1024, 2000, float("nan")])
 def test_a_proximity_reading_out_of_range_is_a_bug_not_clamped(bad: float) -> None:
     with pytest.raises(ValueError, match=r"within 0\.\.1023"):
