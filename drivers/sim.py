@@ -74,21 +74,24 @@ def _reads_as_reply(forms: ErrorForms) -> bool:
 
 #: wall seconds between a lone `SimClock`'s yields to the event loop
 YIELD_EVERY_S = 0.001
+#: wall seconds between its looks for other tasks on the loop
+LOOK_EVERY_S = 0.02
 
 
 class SimClock:
     """Simulated seconds. `sleep_until` runs the world up to the deadline, then yields to the
     event loop: every time while other tasks run on it (telemetry, the live page), else once
-    a millisecond of wall time (`YIELD_EVERY_S`), when it also looks again for other tasks.
+    a millisecond of wall time (`YIELD_EVERY_S`). It looks for other tasks every 20 ms.
 
     Why not always: a lock-step control step takes a fifth of a millisecond, and a round trip
     through the event loop was a twentieth of it; with no other task it serves only signal
-    handlers, cancellation and executor results, which a millisecond does not delay. The
-    simulated run itself does not depend on when the loop yields."""
+    handlers, cancellation and executor results, which a millisecond does not delay. Why not
+    look every time: `asyncio.all_tasks()` costs more than the round trip. The simulated run
+    itself does not depend on when the loop yields."""
 
     def __init__(self, firmware: Firmware) -> None:
         self.firmware = firmware
-        self._look_at = 0.0  # perf_counter() from which the next call yields and looks
+        self._yield_at = self._look_at = 0.0  # perf_counter() of the next yield, next look
         self._alone = False
 
     def now(self) -> float:
@@ -100,10 +103,10 @@ class SimClock:
             self.firmware.advance(delay)
         wall = time.perf_counter()
         if wall >= self._look_at:
-            self._look_at = wall + YIELD_EVERY_S
+            self._look_at = wall + LOOK_EVERY_S
             self._alone = len(asyncio.all_tasks()) <= 1
-            await asyncio.sleep(0)
-        elif not self._alone:
+        if wall >= self._yield_at or not self._alone:
+            self._yield_at = wall + YIELD_EVERY_S
             await asyncio.sleep(0)
 
 
@@ -171,8 +174,13 @@ class SimRobot(Robot):
             raise RobotProtocolError(f"{letter}{args} refused: {reply.text}")
         return reply
 
+    def _ints(self, letter: str) -> tuple[int, ...]:
+        """The values of a reply of integer fields only, which are plain ints already (both
+        `make_reply` and `decode_reply` give ints for the table's integer fields)."""
+        return self._call(letter).values  # type: ignore[return-value]
+
     def _pair(self, letter: str) -> tuple[int, int]:
-        values = self._call(letter).ints()
+        values = self._ints(letter)
         return values[0], values[1]
 
     async def set_speed(self, left: int, right: int) -> None:
@@ -182,14 +190,14 @@ class SimRobot(Robot):
         self._call("D", *speeds)
 
     async def read_proximity(self) -> tuple[int, ...]:
-        return self._call("N").ints()
+        return self._ints("N")
 
     async def sense(self) -> Sensing:
         # The base class's two reads, in its order, without a coroutine for each.
-        return Sensing(self._call("N").ints(), self._pair("H"))
+        return Sensing(self._ints("N"), self._pair("H"))
 
     async def read_ambient(self) -> tuple[int, ...]:
-        return self._call("O").ints()
+        return self._ints("O")
 
     async def read_encoders(self) -> tuple[int, int]:
         return self._pair("H")
@@ -204,7 +212,7 @@ class SimRobot(Robot):
         self._call("C", *check_positions(left, right))
 
     async def status(self) -> MotionStatus:
-        t_l, m_l, e_l, t_r, m_r, e_r = self._call("K").ints()
+        t_l, m_l, e_l, t_r, m_r, e_r = self._ints("K")
         return MotionStatus((bool(t_l), bool(t_r)), (bool(m_l), bool(m_r)), (e_l, e_r))
 
     async def version(self) -> Version:

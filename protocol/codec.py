@@ -12,6 +12,7 @@ wrong. `tests/protocol/test_codec_fast.py` checks the two agree.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -265,9 +266,21 @@ def make_reply(letter: str, *values: Value) -> Reply:
     them: the `Reply` that `decode_reply` gives for `encode_reply`'s line, without the line.
     An in-process robot answers with it (`drivers.sim.SimRobot`); plain in-range integers,
     a control step's whole traffic, take the table's fast path and no text at all."""
+    if not values:
+        return _bare_reply(letter)
     fast_reply = _INT_FIELDS[letter][1]
     if fast_reply is not None and fast_reply.holds(values):
         return Reply(letter, values)  # str() then int() of a plain int is that int
+    return _reply_of_line(letter, values)
+
+
+@functools.cache
+def _bare_reply(letter: str) -> Reply:
+    """A reply without fields (an acknowledgement: every control step's `d`), checked once."""
+    return _reply_of_line(letter, ())
+
+
+def _reply_of_line(letter: str, values: tuple[Value, ...]) -> Reply:
     line = encode_reply(letter, *values)
     reply = decode_reply(letter, line.removesuffix(REPLY_END))
     if isinstance(reply, ErrorReply):  # a text field may not make a reply read as an error
