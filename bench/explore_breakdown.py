@@ -38,10 +38,9 @@ TOTALS: collections.defaultdict[str, float] = collections.defaultdict(float)
 #: (owner, attribute, label): the label's indent says which piece it runs inside
 PIECES: list[tuple[Any, str, str]] = [
     (loop.ControlLoop, "_one_step", "control step (sense, features, behaviour, act)"),
-    (sim.SimRobot, "_call", "  simulated link: codec + firmware"),
-    (firmware.Firmware, "handle", "    firmware command"),
+    (sim.SimRobot, "_call", "  simulated link: checks + firmware"),
+    (firmware.Firmware, "respond", "    firmware command"),
     (world.World, "proximity", "      world: proximity rays and noise"),
-    (sim, "decode_reply", "    reply decoding"),
     (sim.SimCamera, "grab", "  camera frame"),
     (features, "extract_features", "  camera features"),
     (pixels, "colour_sums", "    compiled pass"),
