@@ -1,6 +1,7 @@
 """The compiled camera passes (`controller/pixels.py`) per call: `colour_sums` (red, green, blue
 by dominance, the controller's default) on the simulator camera's 80×60 frame and on a random
-1920×1080 one, `hue_sums` (the ten-colour palette) on the 80×60 frame, and `extract_features`
+1920×1080 one, `hue_sums` (the ten-colour palette) on the same two (the camera frame mostly grey,
+which the pass skips; the random one coloured everywhere, its worst case), and `extract_features`
 around the first (planning, the result's blobs).
 
     .venv/bin/python bench/pixels.py [--calls 20000]
@@ -50,7 +51,10 @@ def main() -> None:
          big.shape[0] * big.shape[1], max(1, args.calls // 2000)),
         ("hue_sums 80x60 palette", lambda: hue_sums(frame, hue_level, hue_margin, hue, half_width,
                                                    hue_out),
-         frame.shape[0] * frame.shape[1], args.calls // 4),
+         frame.shape[0] * frame.shape[1], args.calls),
+        ("hue_sums 1920x1080 palette", lambda: hue_sums(big, hue_level, hue_margin, hue,
+                                                       half_width, hue_out),
+         big.shape[0] * big.shape[1], max(1, args.calls // 4000)),
         ("extract_features 80x60", lambda: features.extract_features(frame, dominance),
          frame.shape[0] * frame.shape[1], args.calls),
     ]
@@ -59,7 +63,7 @@ def main() -> None:
     for name, fn, pixels, calls in cases:
         us = per_call_us(fn, calls)
         result[name] = round(us, 3)
-        print(f"{name:24s} {us:10.2f} µs  {us * 1e3 / pixels:6.2f} ns/pixel")
+        print(f"{name:26s} {us:10.2f} µs  {us * 1e3 / pixels:6.2f} ns/pixel")
     print(json.dumps(result))
 
 
