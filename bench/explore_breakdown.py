@@ -44,7 +44,7 @@ PIECES: list[tuple[Any, str, str]] = [
     (sim.SimCamera, "grab", "  camera frame"),
     (features, "extract_features", "  camera features"),
     (pixels, "colour_sums", "    compiled pass"),
-    (loop, "normalise_proximity", "  proximity normalisation"),
+    (features, "normalise_proximity", "  proximity normalisation (when read)"),
     (features.Odometry, "update", "  odometry"),
     (agent.SegmentBehaviour, "step", "  behaviour and detector"),
     (sim.SimClock, "sleep_until", "wait for the next step (event loop)"),

@@ -167,7 +167,7 @@ class FeatureConfig(BaseModel):
 PALETTE_CONFIG = FeatureConfig.for_colours(PALETTE_NAMES)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ColourBlob:
     """Thresholded pixels of one colour. Centroid in [-1, 1]: x −1 left edge, +1 right edge;
     y −1 top, +1 bottom; both 0 when no pixel passed."""
@@ -182,7 +182,7 @@ class ColourBlob:
 NO_BLOB = ColourBlob(0, 0.0, 0.0, 0.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class CameraFeatures:
     blobs: dict[str, ColourBlob]  # one per configured colour, in `FeatureConfig.colours` order
     width: int
@@ -371,7 +371,7 @@ def normalise_proximity(raw: Sequence[int] | npt.ArrayLike, floor: int = 0) -> F
     return norm
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Pose:
     """Dead-reckoned pose relative to where odometry started: mm, mm, rad (CCW)."""
 
@@ -410,6 +410,7 @@ class Odometry:
         self._last: tuple[int, int] | None = None
         self._last_t: float | None = None
         self._rejected_in_row = 0
+        self._pulses_per_s = model.max_speed * 100.0  # the fastest wheel (pulses per 10 ms)
 
     def update(self, encoders: tuple[int, int], now: float | None = None) -> Pose:
         if self._last is not None:
@@ -439,12 +440,11 @@ class Odometry:
         self._rejected_in_row = 0
 
     def _plausible(self, d_left: int, d_right: int, elapsed_s: float) -> bool:
-        limit = (self.model.max_speed * 100.0 * max(elapsed_s, 0.0) * self.MARGIN
-                 + self.SLACK_PULSES)
+        limit = (self._pulses_per_s * max(elapsed_s, 0.0) * self.MARGIN + self.SLACK_PULSES)
         return abs(d_left) <= limit and abs(d_right) <= limit
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, slots=True)
 class Observation:
     """Everything a behaviour, the control loop's observers and the RL policy see in one step.
 
@@ -455,13 +455,28 @@ class Observation:
     step: int
     time: float  # s since the loop started, on the loop's clock
     proximity: tuple[int, ...]  # raw, 0..1023
-    proximity_norm: FloatArray  # `normalise_proximity(proximity, floor)`, [0, 1]
     encoders: tuple[int, int]  # pulses
     pose: Pose
     distance_mm: float  # path length since the loop started
     camera: CameraFeatures | None = None
     frame: Frame | None = None
     cs: FloatArray | None = None  # colour sectors, the chapter's units, left to right
+    #: `proximity_norm` as given (a mirrored transition's, a test's); None: computed from
+    #: `proximity` and `proximity_floor` on first use
+    norm: FloatArray | None = None
+    proximity_floor: int = 0  # the IR noise floor of `normalise_proximity`
+
+    @property
+    def proximity_norm(self) -> FloatArray:
+        """`normalise_proximity(proximity, proximity_floor)`, [0, 1], unless given (`norm`).
+
+        Why on first use: the EFSM agent's behaviours read the raw readings, and normalising
+        them every control step was a twentieth of an in-process step."""
+        norm = self.norm
+        if norm is None:
+            norm = normalise_proximity(self.proximity, self.proximity_floor)
+            object.__setattr__(self, "norm", norm)  # a cache: the value is fixed by the fields
+        return norm
 
     @classmethod
     def synthetic(cls, proximity_norm: npt.ArrayLike, cs: npt.ArrayLike | None = None,
@@ -471,7 +486,7 @@ class Observation:
         norm = np.array(proximity_norm, dtype=np.float64)
         norm.setflags(write=False)
         raw = tuple(round(v * MAX_READING) for v in norm.tolist())
-        return cls(step=0, time=0.0, proximity=raw, proximity_norm=norm, encoders=(0, 0),
+        return cls(step=0, time=0.0, proximity=raw, norm=norm, encoders=(0, 0),
                    pose=Pose(0.0, 0.0, 0.0), distance_mm=0.0,
                    cs=None if cs is None else np.asarray(cs, dtype=np.float64))
 

@@ -43,7 +43,6 @@ from controller.features import (
     Observation,
     Odometry,
     extract_features,
-    normalise_proximity,
 )
 from drivers.base import (
     Camera,
@@ -104,7 +103,7 @@ class Pacer:
         await self.clock.sleep_until(self.next_slot())
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class StepRecord:
     """What observers see after each step (the command has already been sent)."""
 
@@ -307,7 +306,7 @@ class ControlLoop:
         pose = odometry.update(sensing.encoders, self.clock.now())
         obs = Observation(
             step=summary.steps, time=self.clock.now() - t0, proximity=sensing.proximity,
-            proximity_norm=normalise_proximity(sensing.proximity, self.features.proximity_floor),
+            proximity_floor=self.features.proximity_floor,
             encoders=sensing.encoders, pose=pose, distance_mm=odometry.distance_mm,
             camera=camera, frame=frame)
         behaviour = self.behaviour

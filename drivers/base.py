@@ -131,7 +131,7 @@ class Version:
     protocol: str
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Sensing:
     """What one control step reads, issued together so a serial driver can pipeline it."""
 

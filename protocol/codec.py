@@ -15,6 +15,7 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import cast
 
 from protocol.commands import COMMANDS, CommandSpec, Field, Kind
 from protocol.errors import (
@@ -46,7 +47,7 @@ class Command:
         return COMMANDS[self.letter]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Reply:
     letter: str  # the command letter this answers (upper case)
     values: tuple[Value, ...] = ()
@@ -102,7 +103,13 @@ class _Ints:
 
     def holds(self, values: tuple[object, ...]) -> bool:
         """Plain ints (not bools, not numpy integers), in range."""
-        return set(map(type, values)) <= _INT_TYPE and self.in_range(values)  # type: ignore[arg-type]
+        if not set(map(type, values)) <= _INT_TYPE:
+            return False
+        ints = cast(tuple[int, ...], values)
+        uniform = self.uniform
+        if uniform is not None and len(ints) == len(self.bounds):  # `in_range`, inline
+            return uniform[0] <= min(ints) and max(ints) <= uniform[1]
+        return self.in_range(ints)
 
     def parse(self, parts: list[str], text: str) -> tuple[int, ...] | None:
         """The fields as `_parse_fields` would give them when all are plain in-range decimal

@@ -114,8 +114,11 @@ class RobotModel(BaseModel):
         return units * self.speed_unit_mm_s
 
     def mm_s_to_speed(self, mm_s: float) -> int:
-        units = round(mm_s / self.speed_unit_mm_s)
-        return max(-self.max_speed, min(self.max_speed, units))
+        # Comparisons, not max/min, and the unit's product here: a behaviour converts two
+        # speeds every control step (the same numbers: the same product and rounding).
+        units = round(mm_s / (self.mm_per_pulse * PULSE_SLOTS_PER_S))
+        limit = self.max_speed
+        return -limit if units < -limit else (limit if units > limit else units)
 
     def pulses_to_mm(self, pulses: float) -> float:
         return pulses * self.mm_per_pulse

@@ -10,7 +10,7 @@ from controller.features import Observation
 from protocol.robot_model import RobotModel
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class WheelCommand:
     """Wheel speeds in protocol units (pulses per 10 ms)."""
 

@@ -52,7 +52,7 @@ class RLBehaviour(Behaviour):
             self._sectors = ColourSectors(width, self.model.camera.fov_deg, cfg.colour_arc_deg)
         cs = colour_sectors(obs.frame, self._sectors, cfg.red_min, cfg.red_ratio, cfg.cs_per_pixel)
         # the policy was trained on readings / 1023: no noise floor, whatever the loop's is
-        return replace(obs, proximity_norm=normalise_proximity(obs.proximity), cs=cs)
+        return replace(obs, norm=normalise_proximity(obs.proximity), cs=cs)
 
     def step(self, obs: Observation) -> WheelCommand:
         self.last = self.policy.decide(self.observe(obs))

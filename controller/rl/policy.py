@@ -37,7 +37,7 @@ def mirrored(obs: Observation) -> Observation:
     norm = obs.proximity_norm[MIRROR_PROXIMITY]
     norm.setflags(write=False)
     # the frame and its features are not mirrored: the mirror image has neither
-    return replace(obs, proximity=raw, proximity_norm=norm,
+    return replace(obs, proximity=raw, norm=norm,
                    cs=obs.colour_sectors()[::-1].copy(), camera=None, frame=None)
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from controller.features import Observation, Odometry, Pose, normalise_proximity
+from controller.features import Observation, Odometry, Pose
 from controller.loop import Pacer
 from controller.rl.config import RLConfig
 from controller.rl.sensing import ColourSectors, colour_sectors
@@ -93,7 +93,6 @@ class Stepper:
         obs = Observation(
             step=self.steps, time=self.robot.clock.now() - self._start,
             proximity=tuple(sensing.proximity),
-            proximity_norm=normalise_proximity(sensing.proximity),
             encoders=sensing.encoders, pose=pose, distance_mm=self.odometry.distance_mm,
             camera=None, frame=frame, cs=self.cs(frame))
         return Sensed(obs, frame, pose, sign * travelled)

@@ -69,7 +69,7 @@ def test_step_costs_equal_the_single_env_cost() -> None:
     costs = step_costs(actions, norm, cs, cfg)
     for i in range(n):
         obs = Observation(step=1, time=0.0, proximity=tuple(readings[i].tolist()),
-                          proximity_norm=normalise_proximity(tuple(readings[i].tolist())),
+                          norm=normalise_proximity(tuple(readings[i].tolist())),
                           encoders=(0, 0), pose=Pose(0, 0, 0), distance_mm=0.0, camera=None,
                           frame=None, cs=cs[i])
         assert costs[i] == env.cost(int(actions[i]), obs)
