@@ -68,8 +68,7 @@ def _command(letter: str, *args: Value) -> Command:
 def _reads_as_reply(forms: ErrorForms) -> bool:
     """Whether an error line of `forms` starts as some command's reply does."""
     letters = {spec.reply_letter for spec in COMMANDS.values()}
-    lines = (forms.unknown_command, forms.protocol_error, *forms.extra)
-    return any(line.split(",")[0] in letters for line in lines)
+    return any(line.split(",")[0] in letters for line in forms.lines)
 
 
 #: wall seconds between a lone `SimClock`'s yields to the event loop

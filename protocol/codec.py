@@ -15,7 +15,6 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import cast
 
 from protocol.commands import COMMANDS, CommandSpec, Field, Kind
 from protocol.errors import (
@@ -72,11 +71,12 @@ class ErrorForms:
     extra: tuple[str, ...] = field(default=(TURRET_UNSUPPORTED_REPLY,))
 
     @cached_property
-    def _lines(self) -> frozenset[str]:
+    def lines(self) -> frozenset[str]:
+        """Every configured error line."""
         return frozenset((self.unknown_command, self.protocol_error, *self.extra))
 
     def is_error(self, line: str) -> bool:
-        return line in self._lines or line.startswith("z,")
+        return line in self.lines or line.startswith("z,")
 
 
 DEFAULT_ERROR_FORMS = ErrorForms()
@@ -103,13 +103,7 @@ class _Ints:
 
     def holds(self, values: tuple[object, ...]) -> bool:
         """Plain ints (not bools, not numpy integers), in range."""
-        if not set(map(type, values)) <= _INT_TYPE:
-            return False
-        ints = cast(tuple[int, ...], values)
-        uniform = self.uniform
-        if uniform is not None and len(ints) == len(self.bounds):  # `in_range`, inline
-            return uniform[0] <= min(ints) and max(ints) <= uniform[1]
-        return self.in_range(ints)
+        return set(map(type, values)) <= _INT_TYPE and self.in_range(values)  # type: ignore[arg-type]
 
     def parse(self, parts: list[str], text: str) -> tuple[int, ...] | None:
         """The fields as `_parse_fields` would give them when all are plain in-range decimal

@@ -59,48 +59,45 @@ async def test_a_lone_clock_yields_about_once_a_millisecond() -> None:
     assert clock.now() >= CALLS * 0.001 - 1e-9
 
 
-async def test_with_another_task_every_call_yields() -> None:
-    clock = _clock()
-    others = 0
+class _Other:
+    """Another task on the loop, counting its turns."""
 
-    async def other() -> None:
-        nonlocal others
+    def __init__(self) -> None:
+        self.turns = 0
+        self.task = asyncio.create_task(self._spin())
+
+    async def _spin(self) -> None:
         while True:
-            others += 1
+            self.turns += 1
             await asyncio.sleep(0)
 
-    task = asyncio.create_task(other())
+
+async def test_with_another_task_every_call_yields() -> None:
+    clock = _clock()
+    other = _Other()
     await asyncio.sleep(0)
     try:
         await _calls(clock)
     finally:
-        task.cancel()
-    assert others >= CALLS  # the other task ran between every two calls
+        other.task.cancel()
+    assert other.turns >= CALLS  # the other task ran between every two calls
 
 
 async def test_a_task_that_comes_later_is_noticed() -> None:
     clock = _clock()
     await _calls(clock)  # alone so far
-    others = 0
-
-    async def other() -> None:
-        nonlocal others
-        while True:
-            others += 1
-            await asyncio.sleep(0)
-
-    task = asyncio.create_task(other())
+    other = _Other()
     try:
         deadline = time.perf_counter() + 3 * LOOK_EVERY_S
         t = clock.now()
         while time.perf_counter() < deadline:  # until the clock has looked again
             t += 0.001
             await clock.sleep_until(t)
-        before = others
+        before = other.turns
         await _calls(clock)
     finally:
-        task.cancel()
-    assert others - before >= CALLS
+        other.task.cancel()
+    assert other.turns - before >= CALLS
 
 
 async def test_a_cancellation_reaches_a_lone_lock_step_run() -> None:
